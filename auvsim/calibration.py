@@ -52,7 +52,7 @@ The quadratic angular drag has zero slope at q = 0.
 
 The added mass matrix of a geom about O (w, q block) is
 ``[[m_Az, -x_g m_Az], [-x_g m_Az, I_Ay + x_g^2 m_Az + z_g^2 m_Ax]]`` (exactly how
-``auvsim.hydrodynamics`` lumps M_A). With surge free (constant thrust) a CG below O couples
+``auvsim.plant.hydrodynamics`` lumps M_A). With surge free (constant thrust) a CG below O couples
 pitch to surge (``M_uq = m z_G - X_qdot``); the effective pitch inertia is the Schur
 complement ``I_y - M_qdot - M_uq^2 / M_uu`` (:meth:`HydroDerivatives.mass_matrix`). With
 that, the closed form matches the MuJoCo linearisation to ~1e-6 (tests/test_calibration.py).
@@ -606,7 +606,7 @@ class VehicleGeometry:
         rigid: rigid-body / hydrostatic data (plane included, locked at delta = 0).
         geoms: the fluid geoms (the stern plane's with ``plane_sign != 0``).
         added_mass_wq: (2, 2) added mass of (w, q) about O from the same per-geom virtual
-            masses the engine uses (lumped exactly like ``auvsim.hydrodynamics``).
+            masses the engine uses (lumped exactly like ``auvsim.plant.hydrodynamics``).
         density_kgm3, viscosity: fluid properties (``m.opt``).
     """
 
@@ -650,7 +650,7 @@ def geometry_from_model(m, root_body: str | int = "auv", plane_joint: str | None
     configuration (free joint at identity attitude, all hinges at 0): its centre relative
     to the root body's origin O and the permutation taking its axes to the body axes
     (geoms must be aligned with the body axes up to 90-degree turns). Positions and axes
-    are converted to FRD with :mod:`auvsim.frames`. Geoms of the body moved by
+    are converted to FRD with :mod:`auvsim.plant.frames`. Geoms of the body moved by
     ``plane_joint`` are the stern plane; their ``plane_sign`` comes from the hinge axis.
 
     Args:
@@ -664,7 +664,7 @@ def geometry_from_model(m, root_body: str | int = "auv", plane_joint: str | None
     """
     import mujoco
 
-    from auvsim import frames
+    from auvsim.plant import frames
 
     bid = root_body if isinstance(root_body, int) else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, root_body)
     if bid < 0:
@@ -974,7 +974,7 @@ class AUVDesign:
             geoms.append(FluidEllipsoid(name, (c_p, t_p, s_p), (x_p, 0.0, z), coefs["fin"],
                                         rho * mA_f, rho * IA_f))
         hinge = (self.hinge_x_m, 0.0, 0.0)
-        # hinge about MuJoCo body +y = FRD -y (auvsim.frames): plane_sign = -1
+        # hinge about MuJoCo body +y = FRD -y (auvsim.plant.frames): plane_sign = -1
         for name, y in (("plane_port", -y_p), ("plane_stbd", y_p)):
             geoms.append(FluidEllipsoid(name, (c_p, s_p, t_p), (x_p, y, 0.0), coefs["plane"],
                                         rho * mA_p, rho * IA_p, plane_sign=-1, hinge_position_m=hinge))

@@ -108,7 +108,7 @@ class StopRequest:
 #: Errors that, raised while a script reads its inputs, are bad input rather than a bug.
 #: (mpc raises ValueError naming the key; auvsim raises ScenarioError / StudyError / TrimError.)
 def _input_error_types() -> tuple[type[BaseException], ...]:
-    from auvsim.trim import TrimError
+    from auvsim.plant.trim import TrimError
 
     return (InputError, ValueError, TrimError, FileNotFoundError, IsADirectoryError, PermissionError,
             NotADirectoryError, tomllib.TOMLDecodeError)

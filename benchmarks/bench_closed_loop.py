@@ -32,14 +32,19 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import mujoco  # noqa: E402
 
-from auvsim import hydrodynamics  # noqa: E402
-from auvsim.closed_loop import run_closed_loop  # noqa: E402
-from auvsim.experiment import (  # noqa: E402
-    build_controller, build_plant, config_record, config_text, controller_bounds, controller_config, fly,
+from auvsim.plant import hydrodynamics  # noqa: E402
+from auvsim.sim.closed_loop import run_closed_loop  # noqa: E402
+from auvsim.results.run_folder import config_record, config_text  # noqa: E402
+from auvsim.sim.factories import (  # noqa: E402
+    build_controller,
+    build_plant,
+    controller_bounds,
+    controller_config,
     vehicle_drawing,
 )
-from auvsim.recording import Recorder  # noqa: E402
-from auvsim.scenario import load_scenario  # noqa: E402
+from auvsim.sim.streaming import fly  # noqa: E402
+from auvsim.results.recording import Recorder  # noqa: E402
+from auvsim.config.scenario import load_scenario  # noqa: E402
 
 SCENARIO = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "depth_change.toml"
 

@@ -37,9 +37,9 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 import mujoco  # noqa: E402
 
-from auvsim.hydrodynamics import active  # noqa: E402
-from auvsim.vehicle import Vehicle, VehicleVariant  # noqa: E402
-from auvsim.vehicles import HydroModelKind, vehicle_names  # noqa: E402
+from auvsim.plant.hydrodynamics import active  # noqa: E402
+from auvsim.plant.vehicle import Vehicle, VehicleVariant  # noqa: E402
+from auvsim.plant.vehicles import HydroModelKind, vehicle_names  # noqa: E402
 
 #: Nominal speed of each shipped vehicle, m/s (REMUS 100: Prestero's 1.5 m/s).
 _SPEEDS = {"remus100": 1.5}

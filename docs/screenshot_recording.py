@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from auvsim.recording import free_port, rerun_executable  # noqa: E402
+from auvsim.results.recording import free_port, rerun_executable  # noqa: E402
 
 
 def _serve_file(path: Path) -> http.server.ThreadingHTTPServer:

@@ -12,7 +12,7 @@ Steps (all numbers into ``--out``):
    the best fit at fixed lengths are reported beside it.
 2. Confirmation: the best design is written into a copy of ``models/auv.xml``
    (``model/auv.xml``, ``model/scene.xml``), compiled, trimmed and linearised with the
-   MuJoCo route of ``auvsim.linearize``; its (A, B) are compared with the closed form and
+   MuJoCo route of ``auvsim.plant.linearize``; its (A, B) are compared with the closed form and
    with eq. 13.
 3. What eq. 13 demands: the force derivatives eq. 13 would need from the fitted vehicle's
    mass matrix, against those the vehicle has.
@@ -96,9 +96,9 @@ def _poles(A) -> list:
 def _offnominal(scene: Path, A13, B13) -> dict:
     import numpy as np
 
-    from auvsim.linearize import linearize_at_state, linearize_vehicle, scale_eq13_to_speed
-    from auvsim.trim import TrimError
-    from auvsim.vehicle import Vehicle, VehicleVariant
+    from auvsim.plant.linearize import linearize_at_state, linearize_vehicle, scale_eq13_to_speed
+    from auvsim.plant.trim import TrimError
+    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     res: dict = {"speed": [], "pitch": [], "buoyancy": []}
     v = Vehicle(scene=scene)
@@ -215,9 +215,9 @@ def main(argv: list[str] | None = None) -> int:
         geometry_from_model,
         write_design_scene,
     )
-    from auvsim.linearize import linearize_vehicle, summarize
-    from auvsim.provenance import write_provenance
-    from auvsim.vehicle import Vehicle
+    from auvsim.plant.linearize import linearize_vehicle, summarize
+    from auvsim.results.provenance import write_provenance
+    from auvsim.plant.vehicle import Vehicle
     from mpc.model import PAPER_A, PAPER_B
 
     out = Path(args.out)

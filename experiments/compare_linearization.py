@@ -10,7 +10,7 @@ differences, poles, zeros, steady-state gains, the linearisation cross-checks),
 
 Models compared: eq. 13 as printed (U = 5 m/s; at another ``--speed`` also eq. 13 carried to
 that speed through eq. 5's structure), the vehicle's linearisation (continuous Jacobian of
-MuJoCo's dynamics, plane angle as input, see ``auvsim.linearize``), and the closed-form
+MuJoCo's dynamics, plane angle as input, see ``auvsim.plant.linearize``), and the closed-form
 model of ``auvsim.calibration`` for the same compiled vehicle (a consistency check; ellipsoid
 fluid model only).
 """
@@ -77,7 +77,7 @@ def _step_responses(models, vehicle, lin, step_rad: float, duration_s: float):
     vehicle.set_plane_command(tr.delta_cmd_rad + step_rad)
     ys = []
     diverged = None
-    from auvsim.vehicle import VehicleDiverged
+    from auvsim.plant.vehicle import VehicleDiverged
 
     for _ in range(t.size):
         ys.append(vehicle.marine_state().x() - x0)
@@ -97,8 +97,8 @@ def _transition_check(scene, speed: float, depth: float, lin_c) -> dict:
     """mjd_transitionFD route at the model's dt and at dt/10, against the continuous Jacobian."""
     import numpy as np
 
-    from auvsim.linearize import linearize_vehicle
-    from auvsim.vehicle import Vehicle, VehicleVariant
+    from auvsim.plant.linearize import linearize_vehicle
+    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     res = {}
     for label, factor in (("model dt", 1.0), ("dt / 10", 0.1)):
@@ -181,10 +181,10 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=_signal.BadCoefficients)
 
     from auvsim.calibration import geometry_from_model
-    from auvsim.linearize import entry_table, linearize_vehicle, scale_eq13_to_speed, summarize
-    from auvsim.provenance import write_provenance
-    from auvsim.vehicle import Vehicle
-    from auvsim.vehicles import HydroModelKind
+    from auvsim.plant.linearize import entry_table, linearize_vehicle, scale_eq13_to_speed, summarize
+    from auvsim.results.provenance import write_provenance
+    from auvsim.plant.vehicle import Vehicle
+    from auvsim.plant.vehicles import HydroModelKind
     from mpc.model import PAPER_A, PAPER_B
 
     out = Path(args.out)

@@ -41,10 +41,17 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, InputError
-    from auvsim.experiment import RunFolder, RunStatus, config_text, jsonable, summary_table, write_json
-    from auvsim.metrics import Bounds, run_metrics
-    from auvsim.recording import Recorder
-    from auvsim.runs import compare_figures, load_run
+    from auvsim.results.run_folder import (
+        RunFolder,
+        RunStatus,
+        config_text,
+        jsonable,
+        summary_table,
+        write_json,
+    )
+    from auvsim.results.metrics import Bounds, run_metrics
+    from auvsim.results.recording import Recorder
+    from auvsim.results.runs import compare_figures, load_run
 
     RunFolder.check(args.out, args.force)
     loaded = [load_run(p) for p in args.runs]

@@ -53,7 +53,7 @@ SCENARIO_OPTIONS: dict[str, tuple[str, str]] = {
 def build_parser() -> argparse.ArgumentParser:
     """The command line (other options are added here, e.g. by other scripts' parsers)."""
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.recording import add_rerun_args
+    from auvsim.results.recording import add_rerun_args
 
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
@@ -84,11 +84,18 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.experiment import (
-        RunFolder, RunStatus, apply_options, build_controller, build_plant, check_duration, config_record,
-        config_text, controller_bounds_of, fly, load_run_scenario, run_status, vehicle_drawing,
+    from auvsim.results.run_folder import RunFolder, RunStatus, config_record, config_text, run_status
+    from auvsim.sim.factories import (
+        apply_options,
+        build_controller,
+        build_plant,
+        check_duration,
+        controller_bounds_of,
+        load_run_scenario,
+        vehicle_drawing,
     )
-    from auvsim.recording import Recorder, live_sink_from_args, track_exaggeration_of
+    from auvsim.sim.streaming import fly
+    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
 
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     stop = StopRequest()
@@ -179,8 +186,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
 def _write_outputs(results: dict[str, Any], out: Path, plant: str, kind: str, status: Any, bounds: Any,
                    scenario: Any, seed: int, controller: Any) -> str:
     """metrics.json, arrays.npz and the PNGs of whatever ran; returns the printed summary."""
-    from auvsim.experiment import save_arrays, truncate_result, write_json
-    from auvsim.metrics import run_metrics
+    from auvsim.results.run_folder import save_arrays, truncate_result, write_json
+    from auvsim.results.metrics import run_metrics
 
     main = results.get("")
     if main is None:
@@ -209,8 +216,8 @@ def _keep_partial(results: dict[str, Any], exc: BaseException, comparison: str) 
 
 
 def _figures(main: Any, ref: Any, plant_name: str, out: Path, bounds: Any) -> None:
-    from auvsim.experiment import truncate_result
-    from auvsim.plots import overlay_depth, paper_figures, prediction_figure
+    from auvsim.results.run_folder import truncate_result
+    from auvsim.results.plots import overlay_depth, paper_figures, prediction_figure
 
     runs = {f"{plant_name} plant": main}
     if ref is not None:
@@ -231,7 +238,7 @@ def _about(scenario: Any, plant: str, kind: str, seed: int) -> str:
 
 
 def _summary(metrics: dict, kind: str, plant: str, scenario: Any, seed: int, bounds: Any, controller: Any) -> str:
-    from auvsim.experiment import summary_table
+    from auvsim.results.run_folder import summary_table
 
     m = metrics["metrics"]
     cols = {f"{plant} plant": m}

@@ -3,7 +3,7 @@
     python experiments/derive_default_vehicle.py [--speed 5.0]
 
 Compiles models/auv (MjSpec), iterates the plane position and CG height (which change the
-rigid-body mass matrix) with ``auvsim.eq13_design.design_for_eq13`` until they settle, and
+rigid-body mass matrix) with ``auvsim.plant.eq13_design.design_for_eq13`` until they settle, and
 prints the values that models/auv/auv.xml and hydro.toml must hold, with the implied
 physical quantities.  It does not edit the files (one source of truth: the model files;
 tests/test_default_vehicle.py checks them against eq. 13).
@@ -19,9 +19,9 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from auvsim import frames  # noqa: E402
-from auvsim.eq13_design import design_for_eq13, lamb_spheroid_added_mass  # noqa: E402
-from auvsim.vehicles import load_hydro_model, vehicle_dir  # noqa: E402
+from auvsim.plant import frames  # noqa: E402
+from auvsim.plant.eq13_design import design_for_eq13, lamb_spheroid_added_mass  # noqa: E402
+from auvsim.plant.vehicles import load_hydro_model, vehicle_dir  # noqa: E402
 from mpc.model import PAPER_A, PAPER_B  # noqa: E402
 
 

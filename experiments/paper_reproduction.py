@@ -76,7 +76,7 @@ def bound_chatter(constrained, unconstrained, theta_bound: float, t_from: float 
 
 def build_parser() -> argparse.ArgumentParser:
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.recording import add_rerun_args
+    from auvsim.results.recording import add_rerun_args
 
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
@@ -98,15 +98,30 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.experiment import (
-        RunFolder, RunStatus, apply_options, build_controller, check_duration, config_record, config_text,
-        controller_bounds, controller_config, fly, paper_plant, run_status, save_arrays, summary_table,
-        vehicle_drawing, write_json,
+    from auvsim.results.run_folder import (
+        RunFolder,
+        RunStatus,
+        config_record,
+        config_text,
+        run_status,
+        save_arrays,
+        summary_table,
+        write_json,
     )
-    from auvsim.metrics import run_metrics
-    from auvsim.plots import paper_figures, prediction_figure
-    from auvsim.recording import Recorder, live_sink_from_args, track_exaggeration_of
-    from auvsim.scenario import load_scenario
+    from auvsim.sim.factories import (
+        apply_options,
+        build_controller,
+        check_duration,
+        controller_bounds,
+        controller_config,
+        paper_plant,
+        vehicle_drawing,
+    )
+    from auvsim.sim.streaming import fly
+    from auvsim.results.metrics import run_metrics
+    from auvsim.results.plots import paper_figures, prediction_figure
+    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
+    from auvsim.config.scenario import load_scenario
 
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     RunFolder.check(args.out, args.force)

@@ -9,7 +9,7 @@ pitch_stiffness_Nm_per_rad, pitch_stiffness_expected_Nm_per_rad, ...},
 ``wave_following_ratio``, ``propulsion`` {...}), ``report.md``, the figures
 ``surface.png``, ``wave_following.png``, ``propulsion.png``, ``derivatives.png``,
 ``step_response.png``, ``config.toml`` and ``provenance.json``.  What each check measures and against what:
-``auvsim.validation`` and ``auvsim.physics_checks``.
+``auvsim.plant.checks.validation`` and ``auvsim.plant.checks.physics_checks``.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
-    from auvsim.vehicles import vehicle_names
+    from auvsim.plant.vehicles import vehicle_names
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--vehicle", required=True, help=f"vehicle name ({', '.join(vehicle_names())})")
@@ -36,8 +36,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     a = _parse(argv)
-    from auvsim.provenance import write_provenance
-    from auvsim.validation_report import validate_vehicle, write_validation
+    from auvsim.results.provenance import write_provenance
+    from auvsim.plant.checks.validation_report import validate_vehicle, write_validation
 
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

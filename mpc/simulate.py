@@ -1,6 +1,6 @@
 """A minimal exact-discretisation closed loop for tests and benchmarks of the controllers.
 
-Not the project's closed-loop runner (that is ``auvsim.closed_loop``): this one knows only
+Not the project's closed-loop runner (that is ``auvsim.sim.closed_loop``): this one knows only
 a discrete LTI plant at the controller's sample time, so a controller can be checked against
 closed-form facts without any of the plant side.
 

@@ -29,7 +29,7 @@ def diverging_vehicle(monkeypatch: pytest.MonkeyPatch) -> float:
     ``DIVERGE_AT_S``: a fault injected at the vehicle's own divergence check, so that the run
     folder's diverged path is tested independently of which physical input would blow up a
     given vehicle model (a real free surface no longer lets an upwelling throw it out)."""
-    from auvsim.vehicle import Vehicle, VehicleDiverged
+    from auvsim.plant.vehicle import Vehicle, VehicleDiverged
 
     step = Vehicle.step
 

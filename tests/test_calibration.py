@@ -15,7 +15,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from auvsim import frames  # noqa: E402
+from auvsim.plant import frames  # noqa: E402
 from auvsim.calibration import (  # noqa: E402
     AUVDesign,
     FitParameter,
@@ -127,8 +127,8 @@ def test_eq4_inversion_round_trip() -> None:
 
 # ------------------------------------------------------------------ against the vehicle
 def _analytic_vs_mujoco(scene=None) -> float:
-    from auvsim.linearize import linearize_vehicle
-    from auvsim.vehicle import Vehicle
+    from auvsim.plant.linearize import linearize_vehicle
+    from auvsim.plant.vehicle import Vehicle
 
     v = Vehicle.load("auv_ellipsoid") if scene is None else Vehicle(scene=scene)
     lin = linearize_vehicle(v, U, 20.0)

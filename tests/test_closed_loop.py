@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.experiment import paper_plant
-from auvsim.metrics import Bounds
-from auvsim.plants import PlantState, pitch_quaternion_wxyz
-from auvsim.recording import write_runs
-from auvsim.scenario import Scenario
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import paper_plant
+from auvsim.results.metrics import Bounds
+from auvsim.plant.plants import PlantState, pitch_quaternion_wxyz
+from auvsim.results.recording import write_runs
+from auvsim.config.scenario import Scenario
 from mpc import MPC, MPCConfig, paper_model
 
 TS = 0.1
@@ -174,7 +174,7 @@ def test_pose_quaternion_of_linear_plant() -> None:
 
 def test_model_replay_is_exact_on_own_plant_with_full_state() -> None:
     """Replaying the controller's model with the applied inputs reproduces its own plant."""
-    from auvsim.metrics import model_replay_errors
+    from auvsim.results.metrics import model_replay_errors
 
     cfg = MPCConfig(Ts=TS, p=20, m=3, y_weights=(1.0, 5.0), du_weights=20.0, estimator="full_state")
     ctrl = MPC(paper_model(outputs=("z", "theta")), cfg)
@@ -186,7 +186,7 @@ def test_model_replay_is_exact_on_own_plant_with_full_state() -> None:
 
 def test_three_plants_on_one_scenario() -> None:
     """One scenario, three plants; for a small step the linearised vehicle tracks the full one."""
-    from auvsim.experiment import build_controller, build_plant
+    from auvsim.sim.factories import build_controller, build_plant
 
     scenario = Scenario().with_values({
         "run.duration_s": 30.0,
@@ -214,8 +214,8 @@ def test_three_plants_on_one_scenario() -> None:
 def test_measured_vertical_current_fed_forward_reduces_the_depth_error() -> None:
     """A 0.1 m/s downwelling: measured and fed forward (v(t) into eq. 13's dz/dt), the MPC
     counters it before the depth error builds up."""
-    from auvsim.experiment import build_controller
-    from auvsim.metrics import run_metrics
+    from auvsim.sim.factories import build_controller
+    from auvsim.results.metrics import run_metrics
 
     base = Scenario().with_values({
         "plant.kind": "paper", "run.duration_s": 60.0, "reference.initial_depth_m": 20.0, "reference.steps": [],
@@ -258,7 +258,7 @@ def test_a_failure_outside_the_plant_also_keeps_the_samples() -> None:
 def test_vehicle_starts_moving_with_the_water_it_is_in() -> None:
     """With a Gauss-Markov current and waves the vehicle starts at its trim speed relative to
     the water at t = 0: no jolt from a current switched on at the first sample."""
-    from auvsim.experiment import build_controller, build_plant
+    from auvsim.sim.factories import build_controller, build_plant
 
     scenario = Scenario().with_values({
         "run.duration_s": 1.0, "disturbance.gauss_markov_sigma_mps": 0.3,
@@ -275,7 +275,7 @@ def test_cached_vehicle_leaks_nothing_between_runs() -> None:
     """The MuJoCo plant reuses one compiled vehicle per variant and process: a run flown
     after a different one (current, pitch offset, linearisation on the same vehicle) is
     bit-identical to the same run flown first."""
-    from auvsim.experiment import build_controller, build_plant
+    from auvsim.sim.factories import build_controller, build_plant
 
     a = Scenario().with_values({"run.duration_s": 6.0, "reference.steps": [[1.0, 21.0]]})
     b = a.with_values({"disturbance.current_ned_mps": [0.3, -0.2, 0.05], "plant.initial_pitch_rad": 0.1})

@@ -6,11 +6,11 @@ import dm_env
 import numpy as np
 import pytest
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.env import make_env
-from auvsim.experiment import build_controller, build_plant
-from auvsim.metrics import run_metrics
-from auvsim.scenario import Scenario
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.env import make_env
+from auvsim.sim.factories import build_controller, build_plant
+from auvsim.results.metrics import run_metrics
+from auvsim.config.scenario import Scenario
 
 
 def _scenario(kind: str) -> Scenario:

@@ -202,7 +202,7 @@ def test_serve_chooses_free_ports_and_sigterm_leaves_no_rerun_process(tmp_path: 
 
 
 def test_a_busy_port_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
-    from auvsim import recording
+    from auvsim.results import recording
 
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))

@@ -1,4 +1,4 @@
-"""Frame conversions (auvsim/frames.py): round trips and known cases."""
+"""Frame conversions (auvsim/plant/frames.py): round trips and known cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from auvsim import frames
+from auvsim.plant import frames
 
 RNG = np.random.default_rng(12345)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from auvsim.hydrostatics import HullSections, segment_area, segment_moment, surface_wrench
+from auvsim.plant.hydrostatics import HullSections, segment_area, segment_moment, surface_wrench
 
 RHO, G = 1025.0, 9.81
 A, B = 0.8, 0.095  # REMUS-sized spheroid, m
@@ -114,7 +114,7 @@ def test_c_kernel_matches_python_bit_for_bit(tmp_path) -> None:
     import shutil
     import subprocess
 
-    from auvsim.hydrostatics import C_SOURCE
+    from auvsim.plant.hydrostatics import C_SOURCE
 
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
@@ -156,7 +156,7 @@ double surf(const double* R, double z_o, int n, const double* xs, const double* 
 
 
 def test_fast_path_agrees_with_the_sections() -> None:
-    from auvsim.hydrostatics import surface_kernel
+    from auvsim.plant.hydrostatics import surface_kernel
 
     sec = HullSections.spheroid(A, B, 48)
     f = surface_kernel(sec)

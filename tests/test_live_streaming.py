@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from auvsim.recording import LiveSink, Recorder, rerun_executable
+from auvsim.results.recording import LiveSink, Recorder, rerun_executable
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""The manoeuvring-coefficient model (auvsim/hydrodynamics.py) and the shipped vehicles.
+"""The manoeuvring-coefficient model (auvsim/plant/hydrodynamics.py) and the shipped vehicles.
 
 References: Prestero's (2001) tables (REMUS 100), the paper's eq. 13 (default vehicle), an
 independent scipy integration of the depth-plane equations written here, the Allen-Perkins
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from auvsim.hydrodynamics import maneuvering_wrench
-from auvsim.linearize import linearize_vehicle
-from auvsim.validation import derivative_table, plane_step_response
-from auvsim.vehicle import TimestepError, Vehicle, VehicleDiverged, VehicleVariant
-from auvsim.vehicles import (HydroModelKind, VehicleFileError, load_hydro_model, vehicle_dir,
+from auvsim.plant.hydrodynamics import maneuvering_wrench
+from auvsim.plant.linearize import linearize_vehicle
+from auvsim.plant.checks.validation import derivative_table, plane_step_response
+from auvsim.plant.vehicle import TimestepError, Vehicle, VehicleDiverged, VehicleVariant
+from auvsim.plant.vehicles import (HydroModelKind, VehicleFileError, load_hydro_model, vehicle_dir,
                              vehicle_names)
 from mpc.model import PAPER_A, PAPER_B
 
@@ -314,8 +314,8 @@ def test_servo_hinge_divergence_is_caught() -> None:
 
 # -- scenarios and the main job ------------------------------------------------------------
 def test_scenario_vehicle_key(tmp_path) -> None:
-    from auvsim.mujoco_plant import MujocoPlant
-    from auvsim.scenario import Scenario, ScenarioError
+    from auvsim.plant.mujoco_plant import MujocoPlant
+    from auvsim.config.scenario import Scenario, ScenarioError
 
     s = Scenario().with_values({"plant.vehicle": "remus100", "plant.speed_mps": 1.5})
     plant = MujocoPlant.from_scenario(s)
@@ -328,10 +328,10 @@ def test_main_job_holds_surge_speed_in_the_dive() -> None:
     """The main job (experiments/configs/depth_change.toml, eq.-13 MPC, 10 m dive at 10 s) on
     the default vehicle: surge within 3 % of 5 m/s throughout the dive (first 60 s), thrust
     held at trim.  (The ellipsoid vehicle fell to 2.8 m/s here: its incidence-drag artefact.)"""
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, build_plant
-    from auvsim.scenario import load_scenario
-    from auvsim.provenance import REPO_ROOT
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.config.scenario import load_scenario
+    from auvsim.results.provenance import REPO_ROOT
 
     s = load_scenario(REPO_ROOT / "experiments" / "configs" / "depth_change.toml")
     s = s.with_values({"run.duration_s": 60.0})
@@ -347,7 +347,7 @@ def test_step_response_comparison_records() -> None:
     """validation.json's step_response record: the default vehicle beside eq. 13 (small step,
     near-linear: depth change within 10 %, pitch within 2 %), the REMUS beside Prestero's own
     depth-plane equations (same trim to 1e-3 rad)."""
-    from auvsim.validation import step_response_comparison
+    from auvsim.plant.checks.validation import step_response_comparison
 
     c = step_response_comparison(Vehicle(), 5.0, -0.002, duration_s=5.0)
     d = c.as_dict()
@@ -364,7 +364,7 @@ def test_step_response_comparison_records() -> None:
 def test_variants_change_physical_quantities() -> None:
     """Mass, inertia, CG, plane position and any coefficient, through MjSpec / the coefficient
     file; each checked on the quantity it must change (derivatives from the linearisation)."""
-    from auvsim.validation import depth_plane_derivatives
+    from auvsim.plant.checks.validation import depth_plane_derivatives
 
     U = 1.5
     base = Vehicle.load("remus100")
@@ -396,7 +396,7 @@ def test_variants_change_physical_quantities() -> None:
 def _impulse_drift(name: str, dt: float, nu0: np.ndarray, T: float = 10.0) -> tuple[float, float]:
     """Largest drift of the world-frame linear and angular impulse (Kirchhoff's, of rigid body
     plus added mass) over T in an ideal fluid, relative to their initial size."""
-    from auvsim import frames
+    from auvsim.plant import frames
 
     var = VehicleVariant(gravity_mps2=0.0, drag_scale=0.0, lift_scale=0.0, timestep_s=dt)
     v = Vehicle.load(name, var)

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.plants import LinearPlant
-from auvsim.scenario import Scenario
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.plant.plants import LinearPlant
+from auvsim.config.scenario import Scenario
 from mpc import MPC, MPCConfig, paper_model
 
 TRIM_OFFSET_RAD = 0.01

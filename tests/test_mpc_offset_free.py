@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.plants import LinearPlant
-from auvsim.scenario import Scenario
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.plant.plants import LinearPlant
+from auvsim.config.scenario import Scenario
 from mpc import MPC, load_controller_configs, paper_model
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.experiment import controller_config, paper_plant
-from auvsim.scenario import load_scenario
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import controller_config, paper_plant
+from auvsim.config.scenario import load_scenario
 from mpc import MPC, QPStatus, paper_model
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from auvsim import frames
-from auvsim.vehicle import Vehicle, VehicleVariant
-from auvsim.vehicles import vehicle_names
+from auvsim.plant import frames
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import vehicle_names
 
 DEPTH = 20.0  # m: deep enough that the surface never matters
 #: The MuJoCo-ellipsoid-fluid-model vehicle: tests of that model's own formulas use it.

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from auvsim.hydrodynamics import submerged_fraction
-from auvsim.vehicle import Vehicle, VehicleDiverged, VehicleVariant
+from auvsim.plant.hydrodynamics import submerged_fraction
+from auvsim.plant.vehicle import Vehicle, VehicleDiverged, VehicleVariant
 
 DEPTH = 30.0
 
@@ -167,7 +167,7 @@ def test_buoyancy_reduced_at_surface(nominal: Vehicle) -> None:
         d.qpos[v.ids["free_qpos"] + 2] = -depth
         with v.physics():
             mujoco.mj_forward(v.model, d)
-        # level spheroid hull (auvsim.hydrostatics sections): the submerged fraction of the
+        # level spheroid hull (auvsim.plant.hydrostatics sections): the submerged fraction of the
         # affinely stretched sphere, (2 + 3c - c^3) / 4 with c = depth / b
         c = max(-1.0, min(1.0, depth / r))
         f_expected = v.buoyancy_N * (2.0 + 3.0 * c - c ** 3) / 4.0
@@ -229,8 +229,8 @@ def test_no_global_callback_left_installed(nominal: Vehicle) -> None:
 
 
 def test_marine_state_matches_frames_module() -> None:
-    """The plain-float marine_state equals the auvsim.frames conversions on random states."""
-    from auvsim import frames
+    """The plain-float marine_state equals the auvsim.plant.frames conversions on random states."""
+    from auvsim.plant import frames
 
     v = Vehicle()
     rng = np.random.default_rng(3)
@@ -363,7 +363,7 @@ def test_model_hygiene(nominal: Vehicle) -> None:
 
 
 def test_trim_beyond_thruster_limit_says_so(nominal: Vehicle) -> None:
-    from auvsim.trim import TrimError
+    from auvsim.plant.trim import TrimError
 
     with pytest.raises(TrimError, match="thrust"):
         nominal.trim(12.0, DEPTH)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.closed_loop import run_closed_loop
-from auvsim.experiment import build_controller, paper_plant
-from auvsim.metrics import Bounds, run_metrics
-from auvsim.scenario import scenario_from_mapping
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import build_controller, paper_plant
+from auvsim.results.metrics import Bounds, run_metrics
+from auvsim.config.scenario import scenario_from_mapping
 from mpc import paper_model
 from mpc.model import PAPER_A, PAPER_B
 from mpc.pid import CascadedPID, PIDConfig

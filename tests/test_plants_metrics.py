@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from auvsim.experiment import paper_plant
-from auvsim.metrics import step_response_metrics
-from auvsim.plants import pitch_quaternion_wxyz
-from auvsim.provenance import dumps_toml, write_provenance
+from auvsim.sim.factories import paper_plant
+from auvsim.results.metrics import step_response_metrics
+from auvsim.plant.plants import pitch_quaternion_wxyz
+from auvsim.results.provenance import dumps_toml, write_provenance
 
 
 def test_linear_plant_matches_ode_solution_with_vertical_current() -> None:

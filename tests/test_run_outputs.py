@@ -67,10 +67,10 @@ def test_provenance_has_cwd_end_status_and_wall_time(runs: dict[str, Path]) -> N
 
 def test_max_abs_delta_is_the_planes_actual_angle(tmp_path: Path) -> None:
     """With a slow servo the plane lags its command: the metric is the plane's angle."""
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, build_plant
-    from auvsim.metrics import run_metrics
-    from auvsim.scenario import load_scenario
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.results.metrics import run_metrics
+    from auvsim.config.scenario import load_scenario
 
     sc = load_scenario(PAPER).with_values({"plant.kind": "mujoco", "run.duration_s": 30.0,
                                            "plant.servo_time_constant_s": 1.5})
@@ -110,7 +110,7 @@ def test_a_diverged_run_is_compared_on_its_own_window(tmp_path: Path, capsys: py
 def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    from auvsim.runs import load_run
+    from auvsim.results.runs import load_run
 
     loaded = load_run(runs["mpc"])
     assert loaded.status == "completed" and loaded.scenario.plant.kind == "linearized"

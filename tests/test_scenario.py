@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from auvsim.provenance import dumps_toml
-from auvsim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping
+from auvsim.results.provenance import dumps_toml
+from auvsim.config.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping
 
 CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
 
@@ -93,8 +93,8 @@ def test_inconsistent_values_name_the_key(tmp_path: Path, text: str, key: str) -
 
 
 def test_sensor_delay_must_be_whole_samples() -> None:
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, paper_plant
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.sim.factories import build_controller, paper_plant
 
     s = Scenario().with_values({"plant.kind": "paper", "run.duration_s": 2.0, "sensors.depth.delay_s": 0.1})
     with pytest.raises(ScenarioError, match=r"sensors\.depth\.delay_s"):

@@ -1,6 +1,6 @@
 """The free surface, water-motion inertia and propulsion on the MuJoCo vehicles (issue #8):
 measured on the simulated vehicle, against closed forms computed independently
-(auvsim.physics_checks)."""
+(auvsim.plant.checks.physics_checks)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.physics_checks import propulsion_check, surface_check, wave_following
-from auvsim.vehicle import Vehicle, VehicleVariant
-from auvsim.vehicles import HydroModelKind, vehicle_names
+from auvsim.plant.checks.physics_checks import propulsion_check, surface_check, wave_following
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import HydroModelKind, vehicle_names
 
 NAMES = vehicle_names()
 MANEUVERING = [n for n in NAMES if Vehicle.load(n).hydro_kind is HydroModelKind.MANEUVERING]
@@ -121,9 +121,9 @@ def test_closed_loop_records_thrust_rpm_and_holds_speed() -> None:
     """The closed loop flies the speed hold on the MuJoCo plant and records thrust and rpm
     (NaN for the linear plants, which have no propulsion), in waves and a Gauss-Markov
     current."""
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, build_plant
-    from auvsim.scenario import Scenario
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.config.scenario import Scenario
 
     sc = Scenario().with_values({"run.duration_s": 6.0, "reference.initial_depth_m": 10.0,
                                  "reference.steps": [[1.0, 12.0]],
@@ -145,8 +145,8 @@ def test_neutral_vehicle_rides_an_airy_wave(name: str) -> None:
     the vehicle is, with the water's material acceleration (WaterMotion), the neutral vehicle
     heaves with the water particle (orbit radius a e^{-kd}) to 5 %, and its velocity relative
     to the water stays small (no drift)."""
-    from auvsim.disturbance import WaterMotion
-    from auvsim.scenario import DisturbanceSpec
+    from auvsim.plant.disturbance import WaterMotion
+    from auvsim.config.scenario import DisturbanceSpec
 
     T, d0, Ts = 8.0, 5.0, 0.05
     om = 2 * math.pi / T

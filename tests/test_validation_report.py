@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from auvsim.vehicles import vehicle_names
+from auvsim.plant.vehicles import vehicle_names
 
 
 @pytest.mark.parametrize("name", ["remus100"])

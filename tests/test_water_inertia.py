@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.disturbance import WaterMotion
-from auvsim.scenario import DisturbanceSpec
-from auvsim.water_inertia import water_inertia_matrix, water_inertia_wrench
+from auvsim.plant.disturbance import WaterMotion
+from auvsim.config.scenario import DisturbanceSpec
+from auvsim.plant.water_inertia import water_inertia_matrix, water_inertia_wrench
 
 TS = 0.1
 

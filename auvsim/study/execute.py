@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any, Protocol
 
-from auvsim.experiment import jsonable
+from auvsim.results.run_folder import jsonable
 from auvsim.study.plan import RunSpec
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.version import ResultsVersion, VersionMismatch, check_worker_version
@@ -79,11 +79,11 @@ class RunContext:
 # --------------------------------------------------------------------------- worker side
 _local = threading.local()
 _CACHE_MAX = 32
-#: auvsim.mujoco_plant keeps one compiled Vehicle per variant and process, shared by every
+#: auvsim.plant.mujoco_plant keeps one compiled Vehicle per variant and process, shared by every
 #: MujocoPlant built from it: threads of one process must not fly MuJoCo plants at once.
 _MUJOCO_LOCK = threading.RLock()
 _MUJOCO_PLANTS = ("mujoco", "linearized")
-#: Scenario sections that no plant factory reads (auvsim.experiment.build_plant and what it
+#: Scenario sections that no plant factory reads (auvsim.sim.factories.build_plant and what it
 #: calls): the plant cache key is everything else, so a section a factory starts to read is
 #: in the key already.
 _NOT_PLANT_INPUTS = ("sensors", "controller", "name")
@@ -133,8 +133,8 @@ def _get(kind: str, key: str, build: Callable[[], Any], use_cache: bool) -> Any:
 def physical_bounds(scenario: Any, output_names: Sequence[str]) -> Any:
     """The physical bounds every controller is judged against: the constrained MPC's
     (experiments/configs/controller.toml ``[constraints]``), for the MPC and the PID alike."""
-    from auvsim.experiment import controller_bounds, controller_config
-    from auvsim.metrics import Bounds
+    from auvsim.sim.factories import controller_bounds, controller_config
+    from auvsim.results.metrics import Bounds
 
     try:
         return controller_bounds(controller_config(scenario, "constrained"), tuple(output_names))
@@ -162,9 +162,9 @@ def _version_dict(ctx: RunContext) -> dict[str, Any]:
 
 def execute_run(spec: RunSpec, ctx: RunContext, attempts: int = 1) -> RunRecord:
     """Fly one run and return its record (never raises for a bad run)."""
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, build_plant
-    from auvsim.metrics import run_metrics
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.results.metrics import run_metrics
 
     if spec.id in ctx.crash_ids:  # test hook: a segfault in this run
         os.kill(os.getpid(), signal.SIGSEGV)
@@ -307,7 +307,7 @@ class PoolExecutor:
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         mpctx = mp.get_context(method)
         if method == "forkserver":
-            mpctx.set_forkserver_preload(["auvsim.study.execute", "auvsim.experiment", "auvsim.closed_loop"])
+            mpctx.set_forkserver_preload(["auvsim.study.execute", "auvsim.sim.factories", "auvsim.sim.closed_loop"])
         self._pool = ProcessPoolExecutor(max_workers=n, mp_context=mpctx, initializer=_worker_init,
                                          initargs=(os.getpid(),))
         return self._pool

@@ -184,17 +184,18 @@ def choose_recorded(study: Study, specs: Sequence[RunSpec], records: Mapping[str
 def write_recording(study: Study, specs: Sequence[RunSpec], records: Mapping[str, RunRecord],
                     out: Path) -> Path | None:
     """Re-fly the chosen runs and overlay them in ``recording.rrd``; index in recording_index.csv."""
-    from auvsim.closed_loop import run_closed_loop
-    from auvsim.experiment import build_controller, build_plant, config_text
-    from auvsim.metrics import run_metrics
-    from auvsim.recording import write_runs
+    from auvsim.sim.closed_loop import run_closed_loop
+    from auvsim.results.run_folder import config_text
+    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.results.metrics import run_metrics
+    from auvsim.results.recording import write_runs
     from auvsim.study.execute import physical_bounds
 
     idx = choose_recorded(study, specs, records)
     if not idx:
         return None
     try:  # the vehicle's shapes for the 3D view (any plant: they show the attitude)
-        from auvsim.mujoco_plant import vehicle_drawing
+        from auvsim.plant.mujoco_plant import vehicle_drawing
 
         drawing = vehicle_drawing()
     except Exception:  # MuJoCo unavailable: plots only

@@ -116,7 +116,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from auvsim.scenario import Scenario, ScenarioError, scenario_from_mapping
+from auvsim.config.scenario import Scenario, ScenarioError, scenario_from_mapping
 
 PLANT_KINDS: tuple[str, ...] = ("paper", "linearized", "mujoco")
 CONTROLLER_KINDS: tuple[str, ...] = ("mpc", "mpc_unconstrained", "pid")
@@ -270,8 +270,8 @@ class RunSpec:
 
     Attributes:
         id: stable hex id (see module docstring).
-        plant: plant kind for :func:`auvsim.experiment.build_plant`.
-        controller: controller kind for :func:`auvsim.experiment.build_controller`.
+        plant: plant kind for :func:`auvsim.sim.factories.build_plant`.
+        controller: controller kind for :func:`auvsim.sim.factories.build_controller`.
         overrides: sorted (dotted key, value) pairs applied to the study's base scenario.
         seed: seed of the sensor noise and water motion.
         tags: which study sections asked for the run, e.g. ``("grid",)`` or
@@ -744,7 +744,7 @@ def _base_digest(base: Scenario) -> str:
     h.update(json.dumps(base.to_dict(), sort_keys=True).encode())
     h.update(models_digest().encode())
     try:
-        from auvsim.experiment import resolve_config_path
+        from auvsim.sim.factories import resolve_config_path
 
         h.update(resolve_config_path(base, base.controller.config).read_bytes())
     except (ScenarioError, OSError):
@@ -767,7 +767,7 @@ def _coupled(key: str) -> bool:
 @lru_cache(maxsize=1)
 def default_physics_dt_s() -> float:
     """The MJCF's physics step, s (models/scene.xml), used when ``run.physics_dt_s`` is unset."""
-    from auvsim.vehicle import Vehicle, VehicleVariant
+    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     return float(Vehicle(VehicleVariant()).dt)
 
@@ -815,7 +815,7 @@ def check_plan(study: Study) -> tuple[Path, ...]:
     duration is a whole number of the controller's samples Ts; on a MuJoCo plant the physics
     step divides Ts. Raises :class:`StudyError` naming the section and the key.
     """
-    from auvsim.experiment import build_controller, resolve_config_path
+    from auvsim.sim.factories import build_controller, resolve_config_path
 
     src = study.source
     built: dict[str, float] = {}

@@ -65,7 +65,7 @@ class RecordError(ValueError):
 class RunRecord:
     """One finished run: the single schema of every results line.
 
-    ``overrides``: dotted scenario key -> value; ``metrics``: :func:`auvsim.metrics.run_metrics`
+    ``overrides``: dotted scenario key -> value; ``metrics``: :func:`auvsim.results.metrics.run_metrics`
     as JSON (None when the run failed before any sample); ``wall_time_s`` / ``cpu_time_s``:
     the run's wall and CPU time in its worker, s; ``trace``: decimated true depth and
     reference, ``{"dt_s", "depth_m", "reference_depth_m"}`` (None: not kept); ``version``:

@@ -5,7 +5,7 @@ does not hold yet and then writes the outputs (:func:`write_outputs`)::
 
     OUT/
       config.toml, provenance.json   the resolved study + base scenario + tunings; seed,
-                                     versions, git revision (auvsim.experiment / provenance)
+                                     versions, git revision (auvsim.results.run_folder / provenance)
       resumes/<n>/provenance.json    one per later invocation that resumed the sweep
       study.toml                     a copy of the study file as given
       plan.csv                       every run of the study: id, plant, controller, seed, tags, overrides
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from auvsim.experiment import drop_none, jsonable
+from auvsim.results.run_folder import drop_none, jsonable
 from auvsim.study.execute import RunContext, iter_records, make_executor
 from auvsim.study.plan import DEFAULT_MAX_RUNS, RunSpec, Study
 from auvsim.study.store import ResultStore, RunRecord, RunStatus
@@ -84,7 +84,7 @@ def plan_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
 
 
 def _sweep_config(study: Study, n_runs: int) -> dict[str, Any]:
-    from auvsim.experiment import controller_config
+    from auvsim.sim.factories import controller_config
     from mpc.pid import PIDConfig
 
     controllers: dict[str, Any] = {}
@@ -250,8 +250,8 @@ def run_sweep(
 
 
 def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: list[str] | None) -> None:
-    from auvsim.experiment import start_run_folder
-    from auvsim.provenance import write_provenance
+    from auvsim.results.run_folder import start_run_folder
+    from auvsim.results.provenance import write_provenance
 
     config = _sweep_config(study, len(specs))
     seed = study.monte_carlo.seed if study.monte_carlo is not None else study.seeds[0]

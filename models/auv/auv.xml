@@ -3,7 +3,7 @@
   linearisation at U = 5 m/s is the paper's eq. 13 (within 1 % per non-zero entry,
   tests/test_default_vehicle.py).  Hull, mass, inertia and fins are those of the calibrated
   ellipsoid vehicle (models/auv_ellipsoid, [C] there); the numbers eq. 13 forces are derived by
-  experiments/derive_default_vehicle.py (auvsim/eq13_design.py) and marked [E13].  Which of
+  experiments/derive_default_vehicle.py (auvsim/plant/eq13_design.py) and marked [E13].  Which of
   them are implausible for a real vehicle: README.md here.
 
   Frames: MuJoCo world x north, y west, z up, free surface at z = 0; body x forward, y port,

@@ -1,6 +1,6 @@
 <!--
   Scene of the default vehicle (auv): sea water and integrator.  Includes auv.xml; its
-  hydrodynamics is hydro.toml's "maneuvering" model (auvsim/hydrodynamics.py).
+  hydrodynamics is hydro.toml's "maneuvering" model (auvsim/plant/hydrodynamics.py).
   MuJoCo world: x north, y west, z up; the free surface is z = 0.
 -->
 <mujoco model="auv_scene">

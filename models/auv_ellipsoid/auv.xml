@@ -3,7 +3,7 @@
   linearisation at U = 5 m/s comes as close to the paper's eq. 13 as plausible physics allows
   [C]; the REMUS-100-class numbers it started from are quoted where they still apply.
 
-  Frames (see models/auv_ellipsoid/README.md and auvsim/frames.py): MuJoCo world x north, y west, z up,
+  Frames (see models/auv_ellipsoid/README.md and auvsim/plant/frames.py): MuJoCo world x north, y west, z up,
   free surface at z = 0; body x forward, y port, z up, body origin = centre of buoyancy (CB).
   Units: SI (m, kg, s, N, rad).  Every physical number of the vehicle lives in this file;
   auvsim/ derives the rest (displaced volume, added-mass matrix, trim).
@@ -35,7 +35,7 @@
          V = (m g + net_buoyancy) / (rho g) at load, so mass edits keep the trim. -->
     <numeric name="net_buoyancy" data="0"/>
     <!-- Stern-plane servo rate limit, rad/s (~57 deg/s, a typical small-AUV fin servo) [A].
-         Enforced in auvsim/vehicle.py on the servo's filtered setpoint every physics step. -->
+         Enforced in auvsim/plant/vehicle.py on the servo's filtered setpoint every physics step. -->
     <numeric name="plane_rate_limit" data="1.0"/>
   </custom>
 

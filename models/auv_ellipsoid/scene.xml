@@ -18,7 +18,7 @@
        the cheapest.  The fastest modes (servo loop -80 and -63 1/s, roll -17 1/s) are inside
        its stability limit at 0.005 s; it diverges from about 0.012 s (models/auv_ellipsoid/README.md).
        VehicleVariant(integrator=...) selects implicitfast or implicit for comparison.  The
-       added-mass acceleration term is in the mass matrix (auvsim/hydrodynamics.py) under
+       added-mass acceleration term is in the mass matrix (auvsim/plant/hydrodynamics.py) under
        every integrator.
        wind = ocean current (MuJoCo world frame), set at run time by Vehicle.set_current.
        Contacts disabled: nothing here collides. -->

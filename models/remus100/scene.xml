@@ -1,6 +1,6 @@
 <!--
   Scene for the REMUS 100: sea water and integrator.  Includes remus100.xml; hydrodynamics in
-  hydro.toml (maneuvering model, auvsim/hydrodynamics.py).
+  hydro.toml (maneuvering model, auvsim/plant/hydrodynamics.py).
   MuJoCo world: x north, y west, z up; the free surface is z = 0.
 -->
 <mujoco model="remus100_scene">

@@ -3,7 +3,7 @@
 A run folder (``experiments/depth_change.py --out``, ``paper_reproduction.py``) holds
 ``config.toml``, ``provenance.json``, ``metrics.json`` and ``arrays.npz`` (or one
 ``arrays_<variant>.npz`` per variant). :func:`load_run` gives them back as plain data and
-each variant as a :class:`auvsim.closed_loop.RunResult` (to re-plot or re-record it).
+each variant as a :class:`auvsim.sim.closed_loop.RunResult` (to re-plot or re-record it).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from auvsim.cli import InputError
-from auvsim.closed_loop import SIGNALS, RunResult
-from auvsim.scenario import Scenario, ScenarioError, scenario_from_mapping
+from auvsim.sim.closed_loop import SIGNALS, RunResult
+from auvsim.config.scenario import Scenario, ScenarioError, scenario_from_mapping
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from typing import Protocol
 import numpy as np
 from scipy.linalg import expm
 
-from auvsim import frames
+from auvsim.plant import frames
 
 #: Index of each marine state in x = [theta, w, q, z].
 THETA, W, Q, Z = 0, 1, 2, 3

@@ -14,8 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from auvsim.closed_loop import RunResult  # noqa: E402
-from auvsim.metrics import Bounds  # noqa: E402
+from auvsim.sim.closed_loop import RunResult  # noqa: E402
+from auvsim.results.metrics import Bounds  # noqa: E402
 
 #: (file stem, paper figure, title, y label)
 FIGURES: tuple[tuple[str, str, str, str], ...] = (

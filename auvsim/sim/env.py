@@ -2,7 +2,7 @@
 
 An agent (a learned policy, another MPC, a hand-written autopilot) commands the stern plane
 at the control rate and sees what the vehicle's sensors report, exactly as the MPC does in
-:func:`auvsim.closed_loop.run_closed_loop`: the same plant, sensor and water models, the
+:func:`auvsim.sim.closed_loop.run_closed_loop`: the same plant, sensor and water models, the
 same seeded random streams and the same timing. Flying the MPC through this environment
 reproduces the runner's trajectory sample for sample (tests/test_env.py).
 
@@ -46,9 +46,9 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from auvsim.closed_loop import reference_depth, start_run
-from auvsim.plants import Plant, PlantState
-from auvsim.scenario import Scenario, ScenarioError
+from auvsim.sim.closed_loop import reference_depth, start_run
+from auvsim.plant.plants import Plant, PlantState
+from auvsim.config.scenario import Scenario, ScenarioError
 
 
 class DepthControlEnv(dm_env.Environment):
@@ -56,7 +56,7 @@ class DepthControlEnv(dm_env.Environment):
 
     Args:
         scenario: the validated scenario (reference, water, sensors, initial state).
-        plant: the plant to fly (``auvsim.experiment.build_plant(scenario)``).
+        plant: the plant to fly (``auvsim.sim.factories.build_plant(scenario)``).
         Ts: control step, s (the MPC's by default in :func:`make_env`).
         delta_limit_rad: |delta_cmd| bound of the action spec, rad.
         preview: number of reference samples in the observation.
@@ -171,7 +171,7 @@ class DepthControlEnv(dm_env.Environment):
 def make_env(scenario: Scenario, seed: int = 0, input_penalty: float = 0.0, **limits: float) -> DepthControlEnv:
     """The environment of ``scenario`` with the MPC's sample time, horizon and plane limit
     (``limits``: ``depth_scale_m``, ``pitch_limit_rad``, ``max_depth_m`` of :class:`DepthControlEnv`)."""
-    from auvsim.experiment import build_plant, controller_config
+    from auvsim.sim.factories import build_plant, controller_config
 
     cfg = controller_config(scenario)
     lo, hi = cfg.expand("u_min", 1)[0, 0], cfg.expand("u_max", 1)[0, 0]

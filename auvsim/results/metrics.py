@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.closed_loop import RunResult
+from auvsim.sim.closed_loop import RunResult
 
 SETTLING_BAND = 0.02  # 2 % of the step size, the usual settling criterion
 

@@ -1,6 +1,6 @@
 """Physics checks of a shipped vehicle against closed forms: the free surface, water-motion
-inertia and propulsion (issue #8; ``auvsim.validation_report`` gathers them with the
-derivative and step-response checks of ``auvsim.validation``):
+inertia and propulsion (issue #8; ``auvsim.plant.checks.validation_report`` gathers them with the
+derivative and step-response checks of ``auvsim.plant.checks.validation``):
 
 * ``surface`` (:func:`surface_check`): the vehicle made light floats at rest; its draft and
   pitch stiffness against ``rho g V`` and ``rho g I_L`` of its hull (an independent
@@ -14,7 +14,7 @@ derivative and step-response checks of ``auvsim.validation``):
 
 Every measured number comes from the MuJoCo vehicle (``Vehicle.step`` / ``mj_forward`` with
 the project hydrodynamics); the expected numbers are computed here from the vehicle's
-geometry and mass by other means.  Frames: NED / FRD at this boundary (``auvsim.frames``).
+geometry and mass by other means.  Frames: NED / FRD at this boundary (``auvsim.plant.frames``).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def _profile(vehicle, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
     m): far finer than the kernel's sections, for the expected values."""
     import tomllib
 
-    from auvsim import vehicles
+    from auvsim.plant import vehicles
 
     hm = vehicle.hydro_model
     if hm is None:

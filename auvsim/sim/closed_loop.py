@@ -1,6 +1,6 @@
 """The closed loop: sensors -> controller (estimator + MPC) -> stern-plane command -> plant.
 
-One runner drives every plant (:mod:`auvsim.plants`) on identical scenarios. Timing: the
+One runner drives every plant (:mod:`auvsim.plant.plants`) on identical scenarios. Timing: the
 controller samples at its ``Ts``; the plant integrates its own physics step inside
 ``advance`` with the command held (zero-order hold) over each control interval. At control
 sample k (time ``t_k = k Ts``)::
@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.disturbance import WaterMotion
-from auvsim.plants import Plant, PlantState
-from auvsim.scenario import ReferenceSpec, Scenario, ScenarioError
-from auvsim.sensors import SensorSuite
+from auvsim.plant.disturbance import WaterMotion
+from auvsim.plant.plants import Plant, PlantState
+from auvsim.config.scenario import ReferenceSpec, Scenario, ScenarioError
+from auvsim.plant.sensors import SensorSuite
 
 #: Names of the per-sample signals a run records, each an (N,) array unless noted.
 SIGNALS: tuple[str, ...] = (
@@ -129,7 +129,7 @@ def start_run(scenario: Scenario, plant: Plant, Ts: float, seed: int) -> tuple[S
     the same noise and currents whatever the plant or controller. The plant starts level
     at ``reference.initial_depth_m`` (plus the scenario's offsets), trimmed, moving with
     the water it is in (Gauss-Markov and waves included). Shared by the runner and
-    :mod:`auvsim.env`, so both fly exactly the same run.
+    :mod:`auvsim.sim.env`, so both fly exactly the same run.
     """
     sensor_rng, water_rng = np.random.default_rng(seed).spawn(2)
     try:
@@ -155,7 +155,7 @@ def run_closed_loop(
 
     Args:
         scenario: the validated scenario (reference, disturbances, sensors, initial state).
-        plant: any :class:`auvsim.plants.Plant`, already built for the scenario's plant spec.
+        plant: any :class:`auvsim.plant.plants.Plant`, already built for the scenario's plant spec.
         controller: an object with the controller interface of ARCHITECTURE.md (``Ts``,
             ``model.output_names``, ``reset``, ``step``).
         seed: seeds the sensor noise and the water motion (independent streams), so two

@@ -40,7 +40,7 @@ plane z = 0 even in waves; the waves act through the water velocity and accelera
 spray and ventilation, and the fins' and planes' own displaced volume.
 
 Frames: MuJoCo world W (x north, y west, z up) and body B (x fwd, y port, z up) inside the
-kernel (``auvsim.frames`` converts at the public boundary); SI units.
+kernel (``auvsim.plant.frames`` converts at the public boundary); SI units.
 """
 
 from __future__ import annotations
@@ -237,7 +237,7 @@ def surface_kernel(sec: HullSections, r_full_B_m: Sequence[float] | None = None)
     return surface
 
 
-#: The same computation in C for the native stepper (see auvsim.hydrodynamics): adds the
+#: The same computation in C for the native stepper (see auvsim.plant.hydrodynamics): adds the
 #: buoyancy force (world z) to ``*fz`` and its torque (B axes) to ``t[0..2]``, returns f.
 C_SOURCE = r"""
 static double auv_surface(const double* R, double z_o, int n, const double* xs, const double* rs,

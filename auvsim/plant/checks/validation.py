@@ -4,7 +4,7 @@
   (Z_wdot, M_qdot, Z_qdot, M_wdot, Z_w, Z_q, M_w, M_q, Z_delta, M_delta), FRD at the CB, the
   project's delta sign (+ = nose-up moment), taken from MuJoCo itself: the mass matrix of a
   ``mj_forward`` inside ``Vehicle.physics()`` minus the rigid body's, and the continuous
-  linearisation (``auvsim.linearize``) multiplied back by that mass matrix, minus the
+  linearisation (``auvsim.plant.linearize``) multiplied back by that mass matrix, minus the
   rigid-body Coriolis terms (``m U`` in Z_q, ``-m x_G U`` in M_q).  Computed at level flight
   with w = q = delta = 0 at the given speed (not a trim: a positively buoyant vehicle's trim
   has an incidence), so they are the slope of the model's forces there.
@@ -27,8 +27,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from auvsim import frames
-from auvsim.linearize import linearize_at_state
+from auvsim.plant import frames
+from auvsim.plant.linearize import linearize_at_state
 
 __all__ = ["DEPTH_PLANE_DERIVATIVES", "DerivativeEntry", "StepResponse", "StepComparison",
            "reference_linear_model", "step_response_comparison", "depth_plane_derivatives",
@@ -226,7 +226,7 @@ def reference_linear_model(vehicle, speed_mps: float) -> tuple[np.ndarray, np.nd
     U = float(speed_mps)
     ref = reference_derivatives(vehicle.scene_path.parent, U)
     if not ref:
-        from auvsim.linearize import scale_eq13_to_speed
+        from auvsim.plant.linearize import scale_eq13_to_speed
         from mpc.model import PAPER_A, PAPER_B
 
         A, B = scale_eq13_to_speed(np.array(PAPER_A), np.array(PAPER_B), U)

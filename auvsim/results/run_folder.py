@@ -1,12 +1,6 @@
-"""Building blocks the experiment scripts share: factories and the run folder.
-
-* :func:`build_controller` - the controller a scenario names, on the eq. 13 model.
-* :func:`build_plant` - the plant a scenario names: ``paper`` (eq. 13 itself),
-  ``linearized`` (the MuJoCo vehicle's own linearisation at the scenario's trim) or
-  ``mujoco`` (the full vehicle).
-* :func:`write_run` - metrics.json, PNGs, recording.rrd, config.toml and provenance.json.
-
-The controller always uses eq. 13 (that is the point of the study); only the plant changes.
+"""The run folder: what a run writes (config.toml, provenance.json, metrics.json, arrays.npz,
+PNGs, recording.rrd), how it ends (:class:`RunStatus`) and how it is never lost or mixed
+(:class:`RunFolder`); plus the plain-data helpers and the summary table the scripts share.
 """
 
 from __future__ import annotations
@@ -22,128 +16,18 @@ import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from auvsim.closed_loop import RunResult
-from auvsim.metrics import Bounds
-from auvsim.plants import LinearPlant, Plant
-from datetime import datetime, timezone
-
 from auvsim.cli import InputError
-from auvsim.provenance import REPO_ROOT, dumps_toml, update_provenance, write_provenance
-from auvsim.scenario import Scenario, ScenarioError
-from mpc import MPCConfig, load_controller_configs, paper_model
-
-CONFIG_DIR = REPO_ROOT / "experiments" / "configs"
-
-
-def resolve_config_path(scenario: Scenario, name: str) -> Path:
-    """A file named by a scenario: beside the scenario file first, then experiments/configs."""
-    candidates = []
-    if scenario.source and not scenario.source.startswith("<"):
-        candidates.append(Path(scenario.source).parent / name)
-    candidates.append(CONFIG_DIR / name)
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise ScenarioError(f"{scenario.source}: key 'controller.config' = {name!r}: file not found in "
-                        f"{', '.join(str(c.parent) for c in candidates)}")
-
-
-def controller_config(scenario: Scenario, variant: str | None = None) -> MPCConfig:
-    """The MPC tuning of ``scenario`` (its controller file, variant table and overrides)."""
-    spec = scenario.controller
-    path = resolve_config_path(scenario, spec.config)
-    configs = load_controller_configs(str(path))
-    cfg = configs[variant or spec.variant]
-    if spec.overrides:
-        merged = {**cfg.to_mapping(), **dict(spec.overrides)}
-        cfg = MPCConfig.from_mapping(merged, source=f"{scenario.source} [controller.overrides]")
-    return cfg
-
-
-def controller_bounds(cfg: MPCConfig, output_names: tuple[str, ...]) -> Bounds:
-    """The symmetric physical bounds of a config, for metrics and plots (None if unbounded)."""
-
-    def sym(lo: Any, hi: Any, j: int = 0) -> float | None:
-        lo_v = float(np.ravel(lo)[j] if np.ndim(lo) else lo)
-        hi_v = float(np.ravel(hi)[j] if np.ndim(hi) else hi)
-        if math.isinf(hi_v) and math.isinf(lo_v):
-            return None
-        return min(abs(lo_v), abs(hi_v))
-
-    theta = None
-    if "theta" in output_names:
-        j = output_names.index("theta")
-        theta = sym(cfg.y_min, cfg.y_max, j) if np.ndim(cfg.y_max) <= 1 else None
-    return Bounds(delta_rad=sym(cfg.u_min, cfg.u_max), delta_rate_rad_s=sym(cfg.rate_min, cfg.rate_max),
-                  theta_rad=theta)
-
-
-def build_controller(scenario: Scenario, kind: str | None = None, variant: str | None = None) -> Any:
-    """The controller of ``scenario`` (``kind`` / ``variant`` override the scenario's)."""
-    from mpc import MPC, AnalyticMPC
-
-    kind = kind or scenario.controller.kind
-    model = paper_model(outputs=("z", "theta"), measured_disturbance=scenario.disturbance.measured)
-    if kind == "mpc":
-        return MPC(model, controller_config(scenario, variant))
-    if kind == "mpc_unconstrained":
-        return AnalyticMPC(model, controller_config(scenario, "unconstrained"))
-    if kind == "pid":
-        from mpc.pid import CascadedPID
-
-        # The PID samples at the MPC's Ts unless its table says otherwise.
-        table = {"Ts": controller_config(scenario).Ts, **dict(scenario.controller.pid)}
-        return CascadedPID.from_mapping(table, model=model, source=f"{scenario.source} [controller.pid]")
-    raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} is not mpc, mpc_unconstrained or pid")
-
-
-def paper_plant() -> LinearPlant:
-    """Eq. 13 itself as the plant (U = 5 m/s, from its last row dz/dt = -U theta + w)."""
-    model = paper_model(outputs=("z",))
-    A = np.asarray(model.A)
-    return LinearPlant(A, np.asarray(model.B)[:, 0], speed_mps=-A[3, 0], name="paper")
-
-
-def build_plant(scenario: Scenario, kind: str | None = None, physics_dt_s: float | None = None) -> Plant:
-    """The plant of ``scenario`` (``kind`` overrides ``plant.kind``)."""
-    kind = kind or scenario.plant.kind
-    if kind == "paper":
-        return paper_plant()
-    from auvsim.trim import TrimError
-
-    try:
-        if kind == "linearized":
-            from auvsim.mujoco_plant import linearized_plant
-
-            return linearized_plant(scenario)
-        if kind == "mujoco":
-            from auvsim.mujoco_plant import MujocoPlant
-
-            plant = MujocoPlant.from_scenario(scenario, physics_dt_s=physics_dt_s)
-            # a scenario the vehicle cannot trim in is rejected here, before any run
-            plant.vehicle.trim(scenario.plant.speed_mps, scenario.reference.initial_depth_m
-                               + scenario.plant.initial_depth_offset_m)
-            return plant
-    except TrimError as exc:
-        p = scenario.plant
-        keys = ", ".join(f"plant.{k} = {getattr(p, k)}" for k in ("speed_mps", "buoyancy_offset_N", "cg_cb_distance_m")
-                         if getattr(p, k) is not None)
-        raise ScenarioError(
-            f"{scenario.source}: the vehicle cannot fly level with keys {keys} at depth "
-            f"{scenario.reference.initial_depth_m + p.initial_depth_offset_m} m: {' '.join(str(exc).split())}") from None
-    raise ScenarioError(f"{scenario.source}: key 'plant.kind' = {kind!r} is not paper, linearized or mujoco")
-
-
-def vehicle_drawing(name: str | None = None) -> Any:
-    """The shapes of vehicle ``name`` (default: the default vehicle) for the Rerun 3D view."""
-    from auvsim.mujoco_plant import vehicle_drawing as drawing
-
-    return drawing() if name is None else drawing(name)
+from auvsim.config.scenario import Scenario
+from auvsim.results.metrics import Bounds
+from auvsim.results.provenance import dumps_toml, update_provenance, write_provenance
+from auvsim.sim.closed_loop import RunResult
+from mpc import MPCConfig
 
 
 def jsonable(obj: Any, finite_only: bool = True) -> Any:
@@ -202,7 +86,7 @@ ARRAY_UNITS: dict[str, str] = {
 def save_arrays(path: Path | str, result: RunResult) -> Path:
     """The run's arrays as a compressed .npz (for analysis and tests), with ``Ts_s`` (the
     sample time, s), ``output_names``, ``units`` (a JSON object: array name -> unit) and
-    ``status_names`` (JSON: status code -> name). :func:`auvsim.runs.load_run` reads it back."""
+    ``status_names`` (JSON: status code -> name). :func:`auvsim.results.runs.load_run` reads it back."""
     arrays = {f"signal_{k}": v for k, v in result.signals.items()}
     arrays.update(position_ned_m=result.position_ned_m, quat_nb_wxyz=result.quat_nb_wxyz, y_pred=result.y_pred,
                   x_est=result.x_est, d_est=result.d_est, innovation=result.innovation)
@@ -221,58 +105,6 @@ def truncate_result(result: RunResult, n: int) -> RunResult:
         result, signals={k: v[:n] for k, v in result.signals.items()}, position_ned_m=result.position_ned_m[:n],
         quat_nb_wxyz=result.quat_nb_wxyz[:n], y_pred=result.y_pred[:n], x_est=result.x_est[:n],
         d_est=result.d_est[:n], innovation=result.innovation[:n])
-
-
-def fly(scenario: Scenario, plant: Plant, controller: Any, seed: int, recorder: Any = None, prefix: str = "",
-        stop: Any = None, batch: int = 50, send_every: int = 250) -> RunResult:
-    """:func:`run_closed_loop` with its samples streamed to ``recorder`` as the run goes and a
-    stop request (``stop.requested``, polled every ``batch`` samples) honoured.
-
-    Samples are sent in batches of ``send_every`` (fewer, larger column batches cost less
-    per sample) and flushed to the file at most every 0.2 s of wall time; at a stop,
-    everything recorded so far is sent first. An exception raised while streaming (a
-    stop, a full disk) or a second Ctrl-C carries the samples so far as its ``result``.
-    """
-    from auvsim.cli import Interrupted
-    from auvsim.closed_loop import run_closed_loop
-
-    sent = [0]
-    last: list[RunResult | None] = [None]
-
-    def send(partial: RunResult, k_end: int) -> None:
-        if recorder is not None and k_end > sent[0]:
-            recorder.log_samples(partial, sent[0], k_end, prefix=prefix)
-            sent[0] = k_end
-            recorder.flush(every_s=0.2)  # on disk within 0.2 s of wall time
-
-    def on_sample(k_end: int, partial: RunResult) -> None:
-        last[0] = partial
-        try:
-            stopping = stop is not None and stop.requested
-            if stopping or k_end - sent[0] >= send_every or k_end == partial.n_samples and partial.error:
-                send(partial, k_end)
-            if stopping:
-                raise Interrupted(stop.signal_name)
-        except BaseException as exc:
-            exc.result = partial  # type: ignore[attr-defined]
-            raise
-
-    try:
-        result = run_closed_loop(scenario, plant, controller, seed=seed, on_sample=on_sample, flush_every=batch)
-        send(result, result.n_samples)
-    except BaseException as exc:
-        if getattr(exc, "result", None) is None and last[0] is not None:
-            exc.result = last[0]  # type: ignore[attr-defined]
-        if recorder is not None and getattr(exc, "result", None) is not None:
-            try:
-                send(exc.result, exc.result.n_samples)  # type: ignore[attr-defined]
-                recorder.log_track(exc.result, prefix=prefix)  # type: ignore[attr-defined]
-            except Exception:
-                pass
-        raise
-    if recorder is not None:
-        recorder.log_track(result, prefix=prefix)
-    return result
 
 
 def run_status(result: RunResult) -> "RunStatus":
@@ -478,61 +310,3 @@ def start_run_folder(out_dir: Path | str, config: Mapping[str, Any], seed: int, 
     out = Path(out_dir)
     write_provenance(out, drop_none(tomlable(config)), seed, argv)
     return out
-
-
-def load_run_scenario(path: Path | str) -> tuple[Scenario, int | None]:
-    """A scenario TOML, or a run folder's ``config.toml`` (then with the recorded seed).
-
-    From a ``config.toml`` the recorded controller settings are applied as overrides, so
-    the run is re-flown with the tuning it had, whatever ``controller.toml`` says now.
-    """
-    from auvsim.scenario import load_scenario, read_toml, scenario_from_mapping
-
-    data = read_toml(path, ScenarioError, "scenario")
-    if "scenario" not in data or "controllers" not in data:
-        return load_scenario(path), None
-    sc = dict(data["scenario"])
-    ctrl = dict(sc.get("controller", {}))
-    kind = ctrl.get("kind", "mpc")
-    recorded = data["controllers"].get(kind)
-    if isinstance(recorded, Mapping) and "type" not in recorded:
-        ctrl["pid" if kind == "pid" else "overrides"] = dict(recorded)
-    sc["controller"] = ctrl
-    seed = data.get("seed")
-    return scenario_from_mapping(sc, source=f"{path} [scenario]"), int(seed) if isinstance(seed, int) else None
-
-
-def apply_options(scenario: Scenario, values: Mapping[str, Any], keys: Mapping[str, str]) -> Scenario:
-    """``scenario`` with command-line ``values`` (by option, None = not given) set at their
-    scenario ``keys``; a bad value is an :class:`InputError` naming the option."""
-    for option, value in values.items():
-        if value is None:
-            continue
-        try:
-            scenario = scenario.with_values({keys[option]: value})
-        except ScenarioError as exc:
-            msg = str(exc)
-            if msg.startswith(f"{scenario.source}: "):
-                msg = msg[len(scenario.source) + 2:]
-            raise InputError(f"{option} {value}: {msg}") from None
-    return scenario
-
-
-def check_duration(scenario: Scenario, Ts: float, option: str | None = None) -> None:
-    """The run's duration must be a whole number of control samples ``Ts`` (s)."""
-    d = scenario.run.duration_s
-    n = round(d / Ts)
-    if n < 1 or not math.isclose(n * Ts, d, rel_tol=0, abs_tol=1e-9 * max(1.0, n * Ts)):
-        where = f"{option} {d:g}" if option else f"{scenario.source}: key 'run.duration_s' = {d:g}"
-        raise InputError(f"{where}: must be a whole number (>= 1) of control samples Ts = {Ts:g} s")
-
-
-def controller_bounds_of(scenario: Scenario, controller: Any) -> tuple[Any, Bounds]:
-    """The configuration and physical bounds of the controller that flies (MPC or PID)."""
-    kind = scenario.controller.kind
-    if kind == "pid":
-        cfg = controller.config
-        return cfg, Bounds(delta_rad=cfg.delta_limit_rad, delta_rate_rad_s=cfg.delta_rate_limit_rad_s,
-                           theta_rad=cfg.pitch_limit_rad)
-    cfg = controller_config(scenario, "unconstrained" if kind == "mpc_unconstrained" else None)
-    return cfg, controller_bounds(cfg, tuple(controller.model.output_names))

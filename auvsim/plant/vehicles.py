@@ -17,7 +17,7 @@ coefficients).
                    cross_flow_drag_coefficient
     [[fin]]        name, orientation, hinge (joint name or ""), x, y, z, lift_gain,
                    lift_slope, stall_angle, aspect_ratio, oswald_efficiency, drag_coefficient
-    [propulsion]   propeller, motor and speed hold (auvsim.propulsion.PROPULSION_KEYS):
+    [propulsion]   propeller, motor and speed hold (auvsim.plant.propulsion.PROPULSION_KEYS):
                    diameter, kt_0, kt_1[, kt_2], kq_0, kq_1[, kq_2], wake_fraction,
                    thrust_deduction, rpm_min, rpm_max, motor_timeconst, x, torque_sign,
                    nominal_speed, speed_hold_bandwidth
@@ -38,15 +38,15 @@ from pathlib import Path
 
 import numpy as np
 
-from auvsim.hydrodynamics import VELOCITY_FACTORS, WRENCH_COMPONENTS
-from auvsim.propulsion import PropellerParams
+from auvsim.plant.hydrodynamics import VELOCITY_FACTORS, WRENCH_COMPONENTS
+from auvsim.plant.propulsion import PropellerParams
 
 __all__ = ["MODELS_DIR", "DEFAULT_VEHICLE", "HydroModelKind", "Coefficient", "FinSpec",
            "HullProfile", "HydroModel", "VehicleFileError", "vehicle_names", "vehicle_dir",
            "load_hydro_model", "ADDED_MASS_NAMES"]
 
 #: Folder of the shipped vehicles.
-MODELS_DIR: Path = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR: Path = Path(__file__).resolve().parents[2] / "models"
 
 #: The vehicle ``Vehicle()`` loads.
 DEFAULT_VEHICLE = "auv"
@@ -160,7 +160,7 @@ class HydroModel:
     fins: tuple[FinSpec, ...]
     source: Path
     coefficients: dict[str, Coefficient]
-    #: ``[propulsion]``: propeller, motor and speed-hold settings (auvsim.propulsion); None if
+    #: ``[propulsion]``: propeller, motor and speed-hold settings (auvsim.plant.propulsion); None if
     #: the file has no such table (the vehicle then flies its thrust force directly).
     propulsion: PropellerParams | None = None
 

@@ -326,7 +326,7 @@ def _check_consistency(s: Scenario) -> None:
     if s.reference.initial_depth_m + s.plant.initial_depth_offset_m < 0:
         raise ScenarioError(f"{s.source}: key 'plant.initial_depth_offset_m' puts the start above the surface "
                             f"({s.reference.initial_depth_m} + {s.plant.initial_depth_offset_m} m < 0)")
-    from auvsim.vehicles import vehicle_names
+    from auvsim.plant.vehicles import vehicle_names
 
     if s.plant.vehicle not in vehicle_names():
         raise ScenarioError(f"{s.source}: key 'plant.vehicle' = {s.plant.vehicle!r} is not a shipped vehicle "

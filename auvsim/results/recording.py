@@ -54,10 +54,10 @@ os.environ.setdefault("RUST_LOG", "off")
 import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
 
-from auvsim import frames
+from auvsim.plant import frames
 from auvsim.cli import RunFailed
-from auvsim.closed_loop import RunResult
-from auvsim.metrics import Bounds
+from auvsim.sim.closed_loop import RunResult
+from auvsim.results.metrics import Bounds
 
 TIMELINE = "time"
 APP_ID = "auv_depth_mpc"

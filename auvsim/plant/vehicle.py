@@ -39,14 +39,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from auvsim import frames
-from auvsim.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
+from auvsim.plant import frames
+from auvsim.plant.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
-from auvsim.hydrostatics import HullSections, surface_kernel
-from auvsim.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
-from auvsim.trim import Trim, TrimProblem, solve_trim
-from auvsim.water_inertia import water_inertia_matrix
-from auvsim.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
+from auvsim.plant.hydrostatics import HullSections, surface_kernel
+from auvsim.plant.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
+from auvsim.plant.trim import Trim, TrimProblem, solve_trim
+from auvsim.plant.water_inertia import water_inertia_matrix
+from auvsim.plant.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
                              load_hydro_model, vehicle_dir)
 
 __all__ = ["Vehicle", "VehicleVariant", "VehicleDiverged", "TimestepError", "MarineState", "Trim",
@@ -330,7 +330,7 @@ class Vehicle:
         ``variant``.  The hydrodynamics model comes from ``hydro.toml`` beside the scene
         (a scene without one uses MuJoCo's ellipsoid fluid model of its MJCF).  ``native``:
         step with the compiled batch stepper when available (same arithmetic as the Python
-        kernel, bit-identical results; see auvsim.hydrodynamics), else the Python kernel."""
+        kernel, bit-identical results; see auvsim.plant.hydrodynamics), else the Python kernel."""
         self._variant = variant if variant is not None else VehicleVariant()
         if not isinstance(self._variant, VehicleVariant):
             raise TypeError(f"variant must be a VehicleVariant, got {type(variant).__name__}")
@@ -447,7 +447,7 @@ class Vehicle:
         self._actv = memoryview(self._d.act)
         self._qpos = self._d.qpos
         self._qvel = self._d.qvel
-        # Propulsion (auvsim/propulsion.py): propeller + motor + speed hold, advanced once per
+        # Propulsion (auvsim/plant/propulsion.py): propeller + motor + speed hold, advanced once per
         # step(n) call; its hull force and roll moment enter through the kernel's propulsion
         # hook, the MJCF thruster's ctrl stays 0 while the propeller flies.
         pp = hm.propulsion if hm is not None else None
@@ -457,7 +457,7 @@ class Vehicle:
         self._speed_hold_bw = pp.speed_hold_bandwidth_rad_s if pp is not None else 1.0
         self._thrust_trim = 0.0
         self._reset_speed = 0.0
-        # Water-motion inertia (auvsim/water_inertia.py): (6, 3) map of the water's
+        # Water-motion inertia (auvsim/plant/water_inertia.py): (6, 3) map of the water's
         # acceleration (body axes) to the Froude-Krylov + added-mass wrench, FRD at o.
         self._wi_K = water_inertia_matrix(frames.mat6_mj_to_frd(self._M_A_B), rho, self._volume)
         self._a_water_ned = np.zeros(3)
@@ -834,7 +834,7 @@ class Vehicle:
 
     def set_speed_hold(self, enabled: bool, bandwidth_rad_s: float | None = None,
                        set_point_mps: float | None = None) -> None:
-        """The surge-speed autopilot (auvsim.propulsion.SpeedHold): a PI on the speed through
+        """The surge-speed autopilot (auvsim.plant.propulsion.SpeedHold): a PI on the speed through
         the water sets the propeller's rpm command once per ``step(n)`` call (one control
         period), within the rpm limits, anti-windup by conditional integration; the motor
         lag and the propeller's thrust law do the rest.  Off: the rpm command stays.
@@ -876,7 +876,7 @@ class Vehicle:
 
     def set_water_acceleration(self, accel_ned_mps2: Sequence[float] | np.ndarray) -> None:
         """Acceleration of the water (3,) m/s^2, NED, at the vehicle, held until the next call
-        (like ``set_current``): the Froude-Krylov + added-mass wrench of auvsim.water_inertia
+        (like ``set_current``): the Froude-Krylov + added-mass wrench of auvsim.plant.water_inertia
         is applied from it, recomputed in body axes at the start of every ``step(n)`` call and
         scaled by the submerged fraction, and the water velocity (``set_current``) ramps at
         this rate over the steps (first-order hold), so that the velocity relative to the

@@ -18,7 +18,7 @@ The water velocity at a control sample is::
 The velocity is held over a control interval (zero-order hold), which resolves waves of
 period T when Ts << T.
 
-The water's acceleration (for the Froude-Krylov and added-mass forces, auvsim.water_inertia)
+The water's acceleration (for the Froude-Krylov and added-mass forces, auvsim.plant.water_inertia)
 is held over the same interval, :meth:`WaterMotion.acceleration`; the vehicle ramps the
 water velocity at that rate over the interval (``Vehicle.set_water_acceleration``), so the
 velocity seen by the fluid forces runs from the sample to (close to) the next one:
@@ -50,9 +50,9 @@ from pathlib import Path
 
 import numpy as np
 
-from auvsim.scenario import DisturbanceSpec
+from auvsim.config.scenario import DisturbanceSpec
 
-SCENE = Path(__file__).resolve().parents[1] / "models" / "scene.xml"
+SCENE = Path(__file__).resolve().parents[2] / "models" / "scene.xml"
 
 
 @functools.lru_cache(maxsize=1)

@@ -14,7 +14,7 @@ relative-velocity form; Newman 1977, *Marine Hydrodynamics*, sec. 4.17) is::
 ``a_w^B = R^T a_w`` the water's acceleration in body axes (a_w in the world), ``V`` the
 displaced volume, about the centre of buoyancy o (the Froude-Krylov force of a uniform
 pressure gradient acts at the centroid of the displaced volume, so it has no moment about
-o).  The ``-M_A nu_dot`` part is in the mass matrix already (auvsim.hydrodynamics); this
+o).  The ``-M_A nu_dot`` part is in the mass matrix already (auvsim.plant.hydrodynamics); this
 module supplies the second part, the **water-inertia wrench**::
 
     F_B   = (rho V I_3 + M_A,11) a_w^B          (N, body axes)
@@ -23,7 +23,7 @@ module supplies the second part, the **water-inertia wrench**::
 It is consistent with the relative-velocity terms: a neutrally buoyant body (m = rho V)
 with zero relative velocity stays at zero relative velocity, ``(m I + M_A,11) a = F_B``,
 i.e. it follows the water particle exactly (tests/test_water_inertia.py).  Partly
-emerged, the kernels scale the wrench by the submerged fraction f (auvsim.hydrostatics).
+emerged, the kernels scale the wrench by the submerged fraction f (auvsim.plant.hydrostatics).
 
 The water acceleration is the material derivative Du/Dt of the water at the vehicle's
 position (local plus convective part: the pressure gradient that accelerates a water

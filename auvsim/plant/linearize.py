@@ -30,7 +30,7 @@ the project's added-mass term and buoyancy (a passive callback) are part of the 
 4. The remaining tangent state is changed to the coordinates
    ``[theta, w, q, z | u, v, p, r, phi, psi, north, east, other joints]`` with the
    Jacobian of ``Vehicle.marine_state()`` (which owns the NED/FRD conversions of
-   ``auvsim.frames``). The marine 4x4 block is (A, B); the coupling of the
+   ``auvsim.plant.frames``). The marine 4x4 block is (A, B); the coupling of the
    dropped states into the marine rows is measured and reported
    (:attr:`VehicleLinearization.coupling`), since dropping them is only right when it is
    small (surge: ~1e-3, lateral: 0 by symmetry).
@@ -325,7 +325,7 @@ def _extended_coordinates(vehicle, eps: float = 1e-6) -> tuple[np.ndarray, list[
     """Jacobian T (2nv x 2nv) of the extended coordinates wrt the tangent state [dqpos, qvel].
 
     Rows 0..11: theta, w, q, z, u, v, p, r, phi, psi, north, east of
-    ``vehicle.marine_state()`` (FRD / NED, converted by :mod:`auvsim.frames` inside the
+    ``vehicle.marine_state()`` (FRD / NED, converted by :mod:`auvsim.plant.frames` inside the
     vehicle), by central differences through ``mj_integratePos``; then every other joint's
     position and velocity as itself (the stern-plane hinge among them; it is removed later).
     """
@@ -384,7 +384,7 @@ def linearize_vehicle(vehicle, speed_mps: float, depth_m: float, *, eps: float =
     """Linearise the vehicle at its trim for level flight at ``speed_mps`` and ``depth_m``.
 
     Args:
-        vehicle: an ``auvsim.vehicle.Vehicle`` (its ``model``/``data`` are used; the
+        vehicle: an ``auvsim.plant.vehicle.Vehicle`` (its ``model``/``data`` are used; the
             vehicle is left reset at the trim point).
         speed_mps: surge speed U relative to the water, m/s (> 0).
         depth_m: depth of the reference point (the CB), m, positive down.

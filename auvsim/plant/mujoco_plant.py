@@ -1,19 +1,19 @@
 """The MuJoCo vehicle and its own linearisation as closed-loop plants.
 
-* :class:`MujocoPlant` wraps :class:`auvsim.vehicle.Vehicle`: the full nonlinear vehicle,
+* :class:`MujocoPlant` wraps :class:`auvsim.plant.vehicle.Vehicle`: the full nonlinear vehicle,
   its surge speed held at the scenario's speed by the vehicle's own speed autopilot (an rpm
-  loop on its propeller, auvsim.propulsion) when it has one, as a real AUV flies (else by the
+  loop on its propeller, auvsim.plant.propulsion) when it has one, as a real AUV flies (else by the
   thrust trimmed for that speed); what speed it loses in a dive it loses for physical
   reasons.  The water's velocity and acceleration (Froude-Krylov and added-mass forces) are
   set every control interval.
 * :func:`linearized_plant` is the same vehicle's linearisation at that trim
-  (:func:`auvsim.linearize.linearize_vehicle`, with the plane angle as input) plus the
-  servo's first-order lag, as a :class:`auvsim.plants.LinearPlant` about the trim point:
+  (:func:`auvsim.plant.linearize.linearize_vehicle`, with the plane angle as input) plus the
+  servo's first-order lag, as a :class:`auvsim.plant.plants.LinearPlant` about the trim point:
   the middle rung of the ladder eq. 13 -> linearised -> full MuJoCo. What separates it
   from the full vehicle is nonlinearity only (large angles, speed drift in a dive, the
   servo's rate limit and saturation).
 * :func:`vehicle_variant` maps a scenario's ``[plant]`` table onto a
-  :class:`auvsim.vehicle.VehicleVariant` (the MJCF edited through MjSpec, never copied).
+  :class:`auvsim.plant.vehicle.VehicleVariant` (the MJCF edited through MjSpec, never copied).
 * :func:`vehicle_drawing` extracts the vehicle's geoms for the Rerun 3D view.
 
 Physics and control steps: the control interval must be a whole number of physics steps;
@@ -28,12 +28,12 @@ import math
 import mujoco
 import numpy as np
 
-from auvsim import frames
-from auvsim.plants import LinearPlant, PlantState
-from auvsim.recording import Shape, VehicleDrawing
-from auvsim.scenario import PlantSpec, Scenario, ScenarioError
-from auvsim.vehicle import Vehicle, VehicleVariant
-from auvsim.vehicles import DEFAULT_VEHICLE
+from auvsim.plant import frames
+from auvsim.plant.plants import LinearPlant, PlantState
+from auvsim.results.recording import Shape, VehicleDrawing
+from auvsim.config.scenario import PlantSpec, Scenario, ScenarioError
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import DEFAULT_VEHICLE
 
 
 @functools.lru_cache(maxsize=8)
@@ -78,7 +78,7 @@ def _cached_vehicle(variant: VehicleVariant, name: str = DEFAULT_VEHICLE) -> Veh
 
 
 class MujocoPlant:
-    """The full MuJoCo vehicle behind the :class:`auvsim.plants.Plant` interface.
+    """The full MuJoCo vehicle behind the :class:`auvsim.plant.plants.Plant` interface.
 
     Args:
         vehicle: the vehicle to fly (reset at every :meth:`reset`).
@@ -183,7 +183,7 @@ def linearized_plant(scenario: Scenario) -> LinearPlant:
 @functools.lru_cache(maxsize=32)
 def _cached_linearization(variant: VehicleVariant, speed_mps: float, depth_m: float,
                           name: str = DEFAULT_VEHICLE):
-    from auvsim.linearize import linearize_vehicle
+    from auvsim.plant.linearize import linearize_vehicle
 
     return linearize_vehicle(_cached_vehicle(variant, name), speed_mps, depth_m)
 

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import root
 
-from auvsim import frames
+from auvsim.plant import frames
 
 __all__ = ["Trim", "TrimError", "TrimProblem", "solve_trim"]
 

@@ -12,7 +12,7 @@ Python) and as MuJoCo's passive callback inside ``active()`` (``mj_forward``,
 ``mjd_transitionFD``): the same physics, bit for bit, on every path.
 
 Notation (Fossen 2021, Handbook of Marine Craft Hydrodynamics and Motion Control, ch. 6).  All matrices here are in MuJoCo body axes B (x fwd, y port,
-z up) about the body origin o = centre of buoyancy; ``auvsim.frames`` converts to FRD.
+z up) about the body origin o = centre of buoyancy; ``auvsim.plant.frames`` converts to FRD.
 
     ========  =====================================================================
     nu        body twist [v; omega] (6,), v velocity of o in B (m/s), omega in B (rad/s)
@@ -46,7 +46,7 @@ the hinge rate is dropped.  Its normal added mass is ~3.1 % of the heave added m
 20 deg its projection changes by sin^2(20 deg) = 12 % of that share (measured: ideal-fluid
 energy drift with the plane held at 0.35 rad is no larger than at 0).
 
-Hydrodynamics models (chosen in the vehicle's ``hydro.toml``, ``auvsim.vehicles``):
+Hydrodynamics models (chosen in the vehicle's ``hydro.toml``, ``auvsim.plant.vehicles``):
 
 * ``ellipsoid``: the above; MuJoCo's fluid model supplies drag, lift and the velocity terms.
 * ``maneuvering``: no MuJoCo fluid forces (geoms without fluidshape, ``m.opt.density = 0``);
@@ -60,18 +60,18 @@ Where the other physics enters the one kernel (``HydroTerms._make_kernel`` and t
 ``kernel``, kept operation for operation identical):
 
 * HOOK submerged fraction ``s``: scales every manoeuvring term (M_A included): the
-  submerged volume fraction of the hull sections (``auvsim.hydrostatics``, next item);
+  submerged volume fraction of the hull sections (``auvsim.plant.hydrostatics``, next item);
 * HOOK restoring: buoyancy ``rho |g| V s`` upward at the centre of the submerged volume (a
   force at o plus its moment), gravity is MuJoCo's;
 * HOOK propulsion: ``HydroTerms.set_propulsion(thrust, torque)`` (``ext[0:2]``), set once
-  per control interval by the vehicle's propeller (``auvsim.propulsion``);
+  per control interval by the vehicle's propeller (``auvsim.plant.propulsion``);
 * HOOK water inertia: ``HydroTerms.set_water_inertia_wrench(w_frd)`` (``ext[2:8]``), set
-  once per control interval (``auvsim.water_inertia``); the native loop also ramps
+  once per control interval (``auvsim.plant.water_inertia``); the native loop also ramps
   ``m.opt.wind`` at the water's acceleration (``NativeStepper.set_wind_ramp``).
 
 Buoyancy (``HydroParams.sections`` given, as every shipped vehicle does): the free surface
 z = 0 cuts each hull section in a circle segment; the submerged volume and its centroid
-are summed section by section (``auvsim.hydrostatics``: the C twin is spliced into the
+are summed section by section (``auvsim.plant.hydrostatics``: the C twin is spliced into the
 kernel source below, the Python twin is the same arithmetic), with a fast path when the
 hull is wholly under water (force ``rho |g| V`` at o, no moment) or out of it.  Without
 sections (a bare ``HydroTerms``): ``B_f = rho |g| V f_sub(h)`` at o, ``f_sub`` the submerged
@@ -98,8 +98,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from auvsim.hydrostatics import C_SOURCE as _SURFACE_C_SOURCE
-from auvsim.hydrostatics import HullSections, surface_kernel
+from auvsim.plant.hydrostatics import C_SOURCE as _SURFACE_C_SOURCE
+from auvsim.plant.hydrostatics import HullSections, surface_kernel
 
 __all__ = [
     "active",
@@ -351,7 +351,7 @@ class HydroParams:
     #: medium).  A manoeuvring vehicle runs with ``m.opt.density = 0`` (MuJoCo would otherwise
     #: add its inertia-box fluid drag to every body) and passes the scene's density here.
     density_kg_m3: float | None = None
-    #: hull sections for the free surface (auvsim.hydrostatics): buoyancy and its centre
+    #: hull sections for the free surface (auvsim.plant.hydrostatics): buoyancy and its centre
     #: from the submerged part of the hull, and the submerged fraction that scales the
     #: manoeuvring model's forces.  None: the old level-circle approximation of radius
     #: ``hull_radius_m`` at o (kept for HydroTerms used without a hull).
@@ -504,7 +504,7 @@ class HydroTerms:
             # -- HOOK submerged fraction: s scales every hydrodynamic term of the manoeuvring
             # model (added mass, damping, lift); 1 when fully submerged.  The ellipsoid model
             # keeps MuJoCo's fluid forces on at any depth (documented artefact), s = 1.
-            # With hull sections (auvsim.hydrostatics) frac is the submerged volume fraction
+            # With hull sections (auvsim.plant.hydrostatics) frac is the submerged volume fraction
             # and the buoyancy (fzb, tbx..tbz) acts at the centre of the submerged volume.
             if surf is not None:
                 frac, fzb, tbx, tby, tbz = surf(xmat.tolist(), qpos[iz], buoy[0])
@@ -589,7 +589,7 @@ class HydroTerms:
             # (3) HOOK water inertia: ext[2:8] Froude-Krylov + added-mass wrench of the water's
             #     acceleration, FRD at o, supplied per control step by its owner
             if man:
-                # FRD relative twist: S = diag(1, -1, -1) on both halves (auvsim.frames)
+                # FRD relative twist: S = diag(1, -1, -1) on both halves (auvsim.plant.frames)
                 X, Y, Z, K, M, N = wrench(bx, -by, -bz, wx, -wy, -wz, qpos)
                 X = X * s
                 Y = Y * s
@@ -706,7 +706,7 @@ class active:
             current = mujoco.get_mjcb_passive()
             if current is not None and current is not _dispatch:
                 raise RuntimeError("another MuJoCo passive callback is installed; "
-                                   "auvsim.hydrodynamics needs the passive callback")
+                                   "auvsim.plant.hydrodynamics needs the passive callback")
             mujoco.set_mjcb_passive(_dispatch)
         _DEPTH += 1
         return self
@@ -752,7 +752,7 @@ typedef struct {
   const double* tcoef;   /* nterm */
   const double* st;      /* nst x 2: x, c */
   const double* fin;     /* nfin x 12, see FinParams */
-  /* free surface (auvsim.hydrostatics; nsec = 0: level-circle approximation) */
+  /* free surface (auvsim.plant.hydrostatics; nsec = 0: level-circle approximation) */
   int nsec; const double* sec_x; const double* sec_r; const double* sec_l;
   double sec_inv_v; double sec_rf[3]; double sec_xmax; double sec_rmax;
   /* the water velocity ramps at the water's acceleration over a batch (Vehicle.step) */
@@ -918,7 +918,7 @@ void auv_steps(auv_ctx* c, int n, double cmd) {
   }
 }
 """
-# The free-surface integral is written once in C, in auvsim/hydrostatics.py beside its Python twin.
+# The free-surface integral is written once in C, in auvsim/plant/hydrostatics.py beside its Python twin.
 _C_SOURCE = _C_SOURCE.replace("/*@SURFACE@*/", _SURFACE_C_SOURCE)
 
 

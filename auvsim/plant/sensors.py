@@ -21,7 +21,7 @@ from collections import deque
 
 import numpy as np
 
-from auvsim.scenario import ChannelSpec, SensorSpec
+from auvsim.config.scenario import ChannelSpec, SensorSpec
 
 
 class Channel:

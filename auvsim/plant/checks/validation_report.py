@@ -2,8 +2,8 @@
 
 ``validate_vehicle(name)`` gathers: the depth-plane derivatives against the vehicle's
 published ones and a plane step with the speed hold beside its reference model's
-(``auvsim.validation``), and the
-free-surface, water-inertia and propulsion checks (``auvsim.physics_checks``);
+(``auvsim.plant.checks.validation``), and the
+free-surface, water-inertia and propulsion checks (``auvsim.plant.checks.physics_checks``);
 ``write_validation`` writes ``validation.json``, the figures and ``report.md``.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from auvsim.physics_checks import (PropulsionCheck, SurfaceCheck, WaveFollowing, propulsion_check,
+from auvsim.plant.checks.physics_checks import (PropulsionCheck, SurfaceCheck, WaveFollowing, propulsion_check,
                                    surface_check, wave_following)
 
 __all__ = ["SETTINGS", "ValidationResult", "validate_vehicle", "write_validation"]
@@ -73,8 +73,8 @@ class ValidationResult:
 def validate_vehicle(name: str) -> ValidationResult:
     """Run every check on vehicle ``name`` (a fresh vehicle per check: the checks set state
     and the surface check lightens its vehicle)."""
-    from auvsim import validation
-    from auvsim.vehicle import Vehicle, VehicleVariant
+    from auvsim.plant.checks import validation
+    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     S = SETTINGS
     base = Vehicle.load(name)
@@ -122,7 +122,7 @@ def write_validation(res: ValidationResult, out_dir) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from auvsim.experiment import write_json
+    from auvsim.results.run_folder import write_json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -229,7 +229,7 @@ def write_validation(res: ValidationResult, out_dir) -> list:
               f"continuous hull profile (rho g I_L alone: {s.waterplane_term_Nm_per_rad:.5g} N m/rad); "
               "measured: the vehicle's own generalised forces (mj_forward with the project "
               "hydrodynamics) at its equilibrium.  Left out near the surface: radiation damping, "
-              "wave diffraction, the incident wave's elevation (auvsim/hydrostatics.py).", "",
+              "wave diffraction, the incident wave's elevation (auvsim/plant/hydrostatics.py).", "",
               "## Water-motion inertia", "",
               f"Neutral vehicle at rest at {w.depth_m:g} m in a uniform vertical flow of "
               f"{w.amplitude_mps:g} m/s amplitude and {w.period_s:g} s period: heave displacement / "

@@ -1,0 +1,4 @@
+"""The plant side: the MuJoCo vehicles, their hydrodynamics, the linear plants, sensors and water.
+
+Imports mujoco, never rerun.
+"""

@@ -1,0 +1,1 @@
+"""Checks of the plant against closed-form references and published tables."""

@@ -1,0 +1,1 @@
+"""Results: metrics, plots, the Rerun recording, provenance, run folders and reading them back."""
