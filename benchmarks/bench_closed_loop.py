@@ -35,18 +35,14 @@ import mujoco  # noqa: E402
 from auvsim.plant import hydrodynamics  # noqa: E402
 from auvsim.sim.closed_loop import run_closed_loop  # noqa: E402
 from auvsim.results.run_folder import config_record, config_text  # noqa: E402
-from auvsim.sim.factories import (  # noqa: E402
-    build_controller,
-    build_plant,
-    controller_bounds,
-    controller_config,
-    vehicle_drawing,
-)
+from auvsim.sim.factories import (build_controller, build_plant, controller_bounds, controller_config,  # noqa: E402
+                                  vehicle_drawing)
 from auvsim.sim.streaming import fly  # noqa: E402
 from auvsim.results.recording import Recorder  # noqa: E402
 from auvsim.config.scenario import load_scenario  # noqa: E402
+from auvsim.paths import CONFIG_DIR  # noqa: E402
 
-SCENARIO = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "depth_change.toml"
+SCENARIO = CONFIG_DIR / "depth_change.toml"
 
 
 def _best(fn, repeats: int) -> float:

@@ -218,9 +218,11 @@ def monte_carlo(runs: int, workers: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from auvsim.config.scenario import PLANT_KINDS
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("throughput", "dask", "plan", "monte-carlo", "all"))
-    ap.add_argument("--plant", default=None, choices=("paper", "linearized", "mujoco"))
+    ap.add_argument("--plant", default=None, choices=PLANT_KINDS)
     ap.add_argument("--runs", type=int, default=None)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--batch", default=None, help="runs per task; for dask a comma-separated list")

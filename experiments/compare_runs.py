@@ -41,14 +41,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, InputError
-    from auvsim.results.run_folder import (
-        RunFolder,
-        RunStatus,
-        config_text,
-        jsonable,
-        summary_table,
-        write_json,
-    )
+    from auvsim.results.run_folder import (RunFolder, RunStatus, config_text, jsonable, summary_table,
+                                           write_json)
     from auvsim.results.metrics import Bounds, run_metrics
     from auvsim.results.recording import Recorder
     from auvsim.results.runs import compare_figures, load_run

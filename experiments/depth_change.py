@@ -36,7 +36,9 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "depth_change.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_SCENARIO = CONFIG_DIR / "depth_change.toml"
 #: entity root of the comparison run on the eq. 13 plant (sorts after the main run's "plots")
 COMPARISON_PREFIX = "vs_eq13/"
 
@@ -53,14 +55,15 @@ SCENARIO_OPTIONS: dict[str, tuple[str, str]] = {
 def build_parser() -> argparse.ArgumentParser:
     """The command line (other options are added here, e.g. by other scripts' parsers)."""
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
+    from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS
     from auvsim.results.recording import add_rerun_args
 
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
     ap.add_argument("--force", action="store_true", help="replace an existing --out when this run completes")
-    ap.add_argument("--plant", choices=("paper", "linearized", "mujoco"), default=None,
+    ap.add_argument("--plant", choices=PLANT_KINDS, default=None,
                     help="plant to fly (default: the scenario's plant.kind)")
-    ap.add_argument("--controller", choices=("mpc", "mpc_unconstrained", "pid"), default=None,
+    ap.add_argument("--controller", choices=CONTROLLER_KINDS, default=None,
                     help="controller to fly (default: the scenario's controller.kind)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=None,
                     help="simulated time, s (default: the scenario's run.duration_s)")
@@ -85,15 +88,8 @@ def main(argv: list[str] | None = None) -> int:
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
     from auvsim.results.run_folder import RunFolder, RunStatus, config_record, config_text, run_status
-    from auvsim.sim.factories import (
-        apply_options,
-        build_controller,
-        build_plant,
-        check_duration,
-        controller_bounds_of,
-        load_run_scenario,
-        vehicle_drawing,
-    )
+    from auvsim.sim.factories import (apply_options, build_controller, build_plant, check_duration,
+                                      controller_bounds_of, load_run_scenario, vehicle_drawing)
     from auvsim.sim.streaming import fly
     from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
 

@@ -21,7 +21,9 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "paper_reproduction.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
 #: variant name -> (controller kind, controller.toml table)
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -98,25 +100,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.results.run_folder import (
-        RunFolder,
-        RunStatus,
-        config_record,
-        config_text,
-        run_status,
-        save_arrays,
-        summary_table,
-        write_json,
-    )
-    from auvsim.sim.factories import (
-        apply_options,
-        build_controller,
-        check_duration,
-        controller_bounds,
-        controller_config,
-        paper_plant,
-        vehicle_drawing,
-    )
+    from auvsim.results.run_folder import (RunFolder, RunStatus, config_record, config_text, run_status,
+                                           save_arrays, summary_table, write_json)
+    from auvsim.sim.factories import (apply_options, build_controller, check_duration, controller_bounds,
+                                      controller_config, paper_plant, vehicle_drawing)
     from auvsim.sim.streaming import fly
     from auvsim.results.metrics import run_metrics
     from auvsim.results.plots import paper_figures, prediction_figure

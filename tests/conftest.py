@@ -1,22 +1,66 @@
-"""Shared pytest set-up: headless rendering for MuJoCo/dm_control, repository paths."""
+"""Shared pytest set-up: headless rendering for MuJoCo/dm_control, and the
+fixtures several test files use (experiment scripts as modules, scenario files, free ports,
+an injected vehicle divergence)."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import socket
+import sys
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 # dm_control probes for a display at import time; there is none in CI.
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 import pytest  # noqa: E402
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from auvsim.paths import EXPERIMENTS_DIR  # noqa: E402
+
+
+def load_experiment(name: str, module_name: str | None = None) -> ModuleType:
+    """``experiments/<name>.py`` loaded as a fresh module (registered in ``sys.modules`` under
+    ``module_name``, default ``name``, so that its dataclasses and pickles resolve)."""
+    module_name = module_name or name
+    spec = importlib.util.spec_from_file_location(module_name, EXPERIMENTS_DIR / f"{name}.py")
+    assert spec is not None and spec.loader is not None, f"experiments/{name}.py not found"
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture(scope="session")
-def repo_root() -> Path:
-    """Absolute path of the repository root."""
-    return REPO_ROOT
+def experiment_script() -> Callable[..., ModuleType]:
+    """:func:`load_experiment`: ``experiment_script("depth_change").main([...])`` runs a script
+    in the test process (its command line, its exit code)."""
+    return load_experiment
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path) -> Callable[[str], Path]:
+    """Writes TOML text to ``tmp_path/s.toml`` and returns the path."""
+
+    def write(text: str) -> Path:
+        p = tmp_path / "s.toml"
+        p.write_text(text)
+        return p
+
+    return write
+
+
+@pytest.fixture
+def free_port() -> Callable[[], int]:
+    """A TCP port on 127.0.0.1 that is free now (the OS's choice)."""
+
+    def port() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return int(s.getsockname()[1])
+
+    return port
 
 
 #: Simulated time (s) at which :func:`diverging_vehicle` makes the MuJoCo vehicle diverge.

@@ -2,25 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER_SCENARIO = ROOT / "experiments" / "configs" / "paper_reproduction.toml"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from auvsim.paths import CONFIG_DIR
+PAPER_SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
 
 def _entities(path: Path) -> set[str]:
@@ -30,9 +20,9 @@ def _entities(path: Path) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def paper_run(tmp_path_factory: pytest.TempPathFactory, experiment_script) -> Path:
     out = tmp_path_factory.mktemp("paper") / "run"
-    assert _load("paper_reproduction").main(["--out", str(out), "--duration", "40", "--seed", "3", "--headless"]) == 0
+    assert experiment_script("paper_reproduction").main(["--out", str(out), "--duration", "40", "--seed", "3", "--headless"]) == 0
     return out
 
 
@@ -70,10 +60,10 @@ def test_paper_reproduction_recording_has_both_variants(paper_run: Path) -> None
     assert "/config" in ents
 
 
-def test_depth_change_on_eq13_reproduces_paper_reproduction(paper_run: Path, tmp_path: Path) -> None:
+def test_depth_change_on_eq13_reproduces_paper_reproduction(paper_run: Path, tmp_path: Path, experiment_script) -> None:
     """The main job's runner on the eq. 13 plant gives the paper reproduction's trajectories."""
     out = tmp_path / "dc"
-    rc = _load("depth_change").main(["--out", str(out), "--plant", "paper", "--scenario", str(PAPER_SCENARIO),
+    rc = experiment_script("depth_change").main(["--out", str(out), "--plant", "paper", "--scenario", str(PAPER_SCENARIO),
                                      "--duration", "40", "--seed", "3", "--headless"])
     assert rc == 0
     a = np.load(out / "arrays.npz")
@@ -82,9 +72,9 @@ def test_depth_change_on_eq13_reproduces_paper_reproduction(paper_run: Path, tmp
         assert np.array_equal(a[key], b[key]), key
 
 
-def test_depth_change_mujoco_short_run(tmp_path: Path) -> None:
+def test_depth_change_mujoco_short_run(tmp_path: Path, experiment_script) -> None:
     out = tmp_path / "mj"
-    rc = _load("depth_change").main(["--out", str(out), "--duration", "20", "--seed", "1", "--headless"])
+    rc = experiment_script("depth_change").main(["--out", str(out), "--duration", "20", "--seed", "1", "--headless"])
     assert rc == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["plant"] == "mujoco"
@@ -115,12 +105,12 @@ def test_depth_change_mujoco_short_run(tmp_path: Path) -> None:
         raise AssertionError("no deflection column")
 
 
-def test_diverged_plant_writes_what_it_recorded(tmp_path: Path, diverging_vehicle: float) -> None:
+def test_diverged_plant_writes_what_it_recorded(tmp_path: Path, diverging_vehicle: float, experiment_script) -> None:
     """A plant that diverges mid-run: the run ends with a clear error and keeps what it recorded."""
     scenario = tmp_path / "diverging.toml"
     scenario.write_text(PAPER_SCENARIO.read_text().replace('kind = "paper"', 'kind = "mujoco"'))
     out = tmp_path / "light"
-    rc = _load("depth_change").main(["--out", str(out), "--scenario", str(scenario), "--duration", "60",
+    rc = experiment_script("depth_change").main(["--out", str(out), "--scenario", str(scenario), "--duration", "60",
                                      "--no-comparison", "--headless"])
     assert rc == 3  # ExitCode.DIVERGED
     metrics = json.loads((out / "metrics.json").read_text())
@@ -131,9 +121,9 @@ def test_diverged_plant_writes_what_it_recorded(tmp_path: Path, diverging_vehicl
     assert (out / "recording.rrd").stat().st_size > 0 and (out / "fig06_depth.png").exists()
 
 
-def test_depth_change_with_the_pid_baseline_records_the_pid(tmp_path: Path) -> None:
+def test_depth_change_with_the_pid_baseline_records_the_pid(tmp_path: Path, experiment_script) -> None:
     out = tmp_path / "pid"
-    rc = _load("depth_change").main(["--out", str(out), "--controller", "pid", "--duration", "20", "--headless"])
+    rc = experiment_script("depth_change").main(["--out", str(out), "--controller", "pid", "--duration", "20", "--headless"])
     assert rc == 0
     cfg = tomllib.loads((out / "config.toml").read_text())
     assert cfg["scenario"]["controller"]["kind"] == "pid"

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "experiments" / "depth_change.py"
-PAPER = ROOT / "experiments" / "configs" / "paper_reproduction.toml"
+from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR, REPO_ROOT
+SCRIPT = EXPERIMENTS_DIR / "depth_change.py"
+PAPER = CONFIG_DIR / "paper_reproduction.toml"
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -33,7 +33,7 @@ def _env(**extra: str) -> dict[str, str]:
 
 def _run(*args: str, timeout: float = 240, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout,
-                          env=env or _env(), cwd=ROOT)
+                          env=env or _env(), cwd=REPO_ROOT)
 
 
 def _digest(folder: Path) -> dict[str, str]:
@@ -50,12 +50,6 @@ def _samples(rrd: Path, entity: str = "/plots/depth/actual") -> int:
 
 def _no_traceback(text: str) -> None:
     assert "Traceback" not in text, text
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _listening(port: int) -> bool:
@@ -86,14 +80,16 @@ def test_existing_out_is_refused_with_a_named_error(good_run: Path) -> None:
     assert not list(good_run.parent.glob(".run.*"))  # no temporary folder left behind
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+# SIGTERM is out of the default run (75 s on two busy cores; the same stop path as SIGINT, and
+# SIGTERM handling is also checked by the --serve test): ``pytest -m slow tests/test_failure_paths.py``.
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_an_interrupted_run_keeps_what_ran_and_never_touches_the_good_folder(good_run: Path, sig: int) -> None:
     """Ctrl-C / SIGTERM while a --force run streams: the earlier good folder is untouched,
     OUT.incomplete holds the samples so far (recording and metrics), exit 130, no traceback."""
     before = _digest(good_run)
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--out", str(good_run), "--force", "--plant", "paper",
                              "--scenario", str(PAPER), "--duration", "40000", "--headless", "--no-comparison"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=REPO_ROOT)
     try:
         t_end = time.time() + 120
         while time.time() < t_end:  # wait until samples reach the partial folder's recording
@@ -113,7 +109,7 @@ def test_an_interrupted_run_keeps_what_ran_and_never_touches_the_good_folder(goo
     assert _digest(good_run) == before
     inc = good_run.with_name("run.incomplete")
     prov = json.loads((inc / "provenance.json").read_text())
-    assert prov["status"] == "interrupted" and prov["wall_time_s"] > 0 and prov["cwd"] == str(ROOT)
+    assert prov["status"] == "interrupted" and prov["wall_time_s"] > 0 and prov["cwd"] == str(REPO_ROOT)
     metrics = json.loads((inc / "metrics.json").read_text())
     n = metrics["metrics"]["n_samples"]
     assert 0 < n < 40000 / 0.2 and metrics["status"] == "interrupted"
@@ -156,11 +152,11 @@ def test_a_viewer_that_cannot_start_is_a_warning_and_everything_is_written(tmp_p
         assert (out / name).exists(), name
 
 
-def test_an_unreachable_server_is_a_warning_and_everything_is_written(tmp_path: Path) -> None:
+def test_an_unreachable_server_is_a_warning_and_everything_is_written(tmp_path: Path, free_port) -> None:
     out = tmp_path / "run"
     t0 = time.time()
     r = _run("--out", str(out), "--plant", "paper", "--duration", "10", "--no-comparison", "--connect",
-             "--url", f"rerun+http://127.0.0.1:{_free_port()}/proxy")
+             "--url", f"rerun+http://127.0.0.1:{free_port()}/proxy")
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(warn) == 1 and "no Rerun server answers" in warn[0]
@@ -172,7 +168,7 @@ def test_serve_chooses_free_ports_and_sigterm_leaves_no_rerun_process(tmp_path: 
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--out", str(out), "--plant", "paper", "--duration", "10",
                              "--no-comparison", "--serve"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env(), cwd=ROOT)
+                            env=_env(), cwd=REPO_ROOT)
     lines: list[str] = []
     try:
         t_end = time.time() + 180
@@ -244,7 +240,7 @@ def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
                        env=_env(MPLCONFIGDIR=str(tmp_path / "mpl"), HOME=str(tmp_path / "home"),
                                 XDG_CACHE_HOME=str(tmp_path / "cache"), XDG_CONFIG_HOME=str(tmp_path / "config"),
                                 XDG_DATA_HOME=str(tmp_path / "data")),
-                       cwd=ROOT, stdin=subprocess.DEVNULL)
+                       cwd=REPO_ROOT, stdin=subprocess.DEVNULL)
     assert time.time() - t0 < 300
     assert "rc=1" in r.stdout, r.stdout + r.stderr
     assert "run.incomplete" in r.stdout
@@ -253,30 +249,21 @@ def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ bad input
-def _write(tmp_path: Path, text: str) -> Path:
-    p = tmp_path / "s.toml"
-    p.write_text(text)
-    return p
-
-
 @pytest.mark.parametrize(("toml", "extra", "needle"), [
     ("name = 'x'\n[plant\n", [], "not valid TOML"),
     ("name = 'x'\n[plant]\nkind = 'paper'\nspeeed_mps = 3.0\n", [], "speeed_mps"),
     ("name = 'x'\n[plant]\nkind = 'paper'\nspeed_mps = 'fast'\n", [], "plant.speed_mps"),
     (None, [], "scenario file not found"),
-    ("name = 'x'\n[plant]\nkind = 'mujoco'\nspeed_mps = 0.5\nbuoyancy_offset_N = 500.0\n", [], "cannot fly level"),
+    ("name = 'x'\n[plant]\nkind = 'mujoco'\nspeed_mps = 0.5\nexcess_weight_N = 500.0\n", [], "cannot fly level"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n", ["--duration", "0"], "--duration"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n", ["--duration", "0.3"], "--duration 0.3: must be a whole number"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n[controller]\nconfig = 'nope.toml'\n", [], "controller.config"),
 ])
 def test_bad_input_is_one_line_naming_file_and_key(tmp_path: Path, capsys: pytest.CaptureFixture, toml: str | None,
-                                                   extra: list[str], needle: str) -> None:
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("depth_change_bad", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    scenario = _write(tmp_path, toml) if toml is not None else tmp_path / "missing.toml"
+                                                   extra: list[str], needle: str, scenario_file,
+                                                   experiment_script) -> None:
+    mod = experiment_script("depth_change", "depth_change_bad")
+    scenario = scenario_file(toml) if toml is not None else tmp_path / "missing.toml"
     out = tmp_path / "run"
     try:
         rc = mod.main(["--out", str(out), "--scenario", str(scenario), "--headless", *extra])
@@ -294,8 +281,8 @@ def test_bad_input_is_one_line_naming_file_and_key(tmp_path: Path, capsys: pytes
     assert not out.exists() and not list(tmp_path.glob(".run.*"))  # nothing was started
 
 
-def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path) -> None:
-    r = _run("--out", str(tmp_path / "r"), "--scenario", str(_write(tmp_path, "[plant\n")), "--debug", "--headless")
+def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path, scenario_file) -> None:
+    r = _run("--out", str(tmp_path / "r"), "--scenario", str(scenario_file("[plant\n")), "--debug", "--headless")
     assert r.returncode == 2 and "Traceback" in r.stderr and r.stderr.strip().splitlines()[-1].startswith("error:")
     h = _run("--help")
     assert h.returncode == 0
@@ -308,7 +295,7 @@ def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path) -> 
 
 def test_other_experiment_scripts_give_one_line_errors(tmp_path: Path) -> None:
     """compare_linearization.py and calibrate_vehicle.py run under auvsim.cli.guarded."""
-    script = ROOT / "experiments" / "compare_linearization.py"
+    script = EXPERIMENTS_DIR / "compare_linearization.py"
     r = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "cl"), "--scene",
                         str(tmp_path / "missing.xml")], capture_output=True, text=True, timeout=120, env=_env())
     assert r.returncode == 2

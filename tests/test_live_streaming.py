@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import time
 from pathlib import Path
@@ -11,13 +10,6 @@ import pytest
 
 from auvsim.results.recording import LiveSink, Recorder, rerun_executable
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _listeners(port: int) -> list[str]:
@@ -53,27 +45,22 @@ def test_serve_binds_loopback_only(tmp_path: Path) -> None:
     assert (tmp_path / "r.rrd").stat().st_size > 0
 
 
-def test_connect_streams_a_run_to_a_running_server(tmp_path: Path) -> None:
+def test_connect_streams_a_run_to_a_running_server(tmp_path: Path, free_port, experiment_script) -> None:
     """depth_change --connect streams the whole run to a gRPC server started beforehand; the
     server (rerun --save) writes what it received, which is read back and checked."""
-    import importlib.util
     import signal
-    import sys
     import warnings
 
     import numpy as np
     from rerun.chunk import RrdReader
 
-    port = _free_port()
+    port = free_port()
     received = tmp_path / "received.rrd"
     server = subprocess.Popen([rerun_executable(), "--save", str(received), "--bind", "127.0.0.1",
                                "--port", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_listening(port)
-        spec = importlib.util.spec_from_file_location("depth_change", ROOT / "experiments" / "depth_change.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["depth_change_live"] = mod
-        spec.loader.exec_module(mod)
+        mod = experiment_script("depth_change", "depth_change_live")
         out = tmp_path / "live"
         rc = mod.main(["--out", str(out), "--plant", "paper", "--duration", "20",
                        "--connect", "--url", f"rerun+http://127.0.0.1:{port}/proxy"])

@@ -331,9 +331,9 @@ def test_main_job_holds_surge_speed_in_the_dive() -> None:
     from auvsim.sim.closed_loop import run_closed_loop
     from auvsim.sim.factories import build_controller, build_plant
     from auvsim.config.scenario import load_scenario
-    from auvsim.results.provenance import REPO_ROOT
+    from auvsim.paths import CONFIG_DIR
 
-    s = load_scenario(REPO_ROOT / "experiments" / "configs" / "depth_change.toml")
+    s = load_scenario(CONFIG_DIR / "depth_change.toml")
     s = s.with_values({"run.duration_s": 60.0})
     res = run_closed_loop(s, build_plant(s), build_controller(s), seed=0)
     assert res.error is None

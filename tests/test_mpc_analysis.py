@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,8 @@ from mpc import AnalyticMPC, MPC, MPCConfig, load_controller_configs, paper_mode
 from mpc.analysis import closed_loop_matrices
 from mpc.simulate import simulate_linear
 
-ROOT = Path(__file__).resolve().parents[1]
-CFGS = load_controller_configs(str(ROOT / "experiments" / "configs" / "controller.toml"))
+from auvsim.paths import CONTROLLER_TOML
+CFGS = load_controller_configs(str(CONTROLLER_TOML))
 MODEL = paper_model()
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +13,8 @@ from mpc import MPC, AnalyticMPC, MPCConfig, QPStatus, load_controller_configs, 
 from mpc.dense_qp import solve_qp_dense
 from mpc.simulate import depth_step_reference, simulate_linear
 
-ROOT = Path(__file__).resolve().parents[1]
-CFGS = load_controller_configs(str(ROOT / "experiments" / "configs" / "controller.toml"))
+from auvsim.paths import CONTROLLER_TOML
+CFGS = load_controller_configs(str(CONTROLLER_TOML))
 MODEL = paper_model()                      # outputs (z, theta)
 PHYS = dict(u_min=-0.4, u_max=0.4, rate_min=-0.5, rate_max=0.5,
             y_min=(-math.inf, -0.35), y_max=(math.inf, 0.35))

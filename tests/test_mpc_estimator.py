@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,8 @@ from mpc import MPC, AnalyticMPC, KalmanEstimator, load_controller_configs, pape
 from mpc.estimator import augment_output_disturbances
 from mpc.simulate import depth_step_reference, simulate_linear
 
-ROOT = Path(__file__).resolve().parents[1]
-CFGS = load_controller_configs(str(ROOT / "experiments" / "configs" / "controller.toml"))
+from auvsim.paths import CONTROLLER_TOML
+CFGS = load_controller_configs(str(CONTROLLER_TOML))
 MODEL = paper_model()
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,8 +27,8 @@ from scipy.optimize import linprog
 
 from mpc import KKT_TOL, MPC, MPCConfig, QPStatus, load_controller_configs, paper_model
 
-ROOT = Path(__file__).resolve().parents[1]
-CFGS = load_controller_configs(str(ROOT / "experiments" / "configs" / "controller.toml"))
+from auvsim.paths import CONTROLLER_TOML
+CFGS = load_controller_configs(str(CONTROLLER_TOML))
 PHYS = dict(u_min=-0.4, u_max=0.4, rate_min=-0.5, rate_max=0.5,
             y_min=(-math.inf, -0.35), y_max=(math.inf, 0.35))
 N_DEFAULT = 500                 # feasible cases per tuning in the default run

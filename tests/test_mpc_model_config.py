@@ -15,8 +15,7 @@ from scipy.linalg import expm
 import mpc
 from mpc import MPCConfig, load_controller_configs, paper_model
 
-ROOT = Path(__file__).resolve().parents[1]
-CONTROLLER_TOML = ROOT / "experiments" / "configs" / "controller.toml"
+from auvsim.paths import CONTROLLER_TOML, REPO_ROOT
 
 
 # ---------------------------------------------------------------------------- model
@@ -77,7 +76,7 @@ def test_mpc_imports_neither_mujoco_nor_auvsim() -> None:
     code = ("import sys, mpc, mpc.simulate, mpc.analysis; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'auvsim', 'rerun')]; "
             "print(bad); sys.exit(1 if bad else 0)")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 
 

@@ -14,7 +14,7 @@ from auvsim.plant.plants import LinearPlant
 from auvsim.config.scenario import Scenario
 from mpc import MPC, load_controller_configs, paper_model
 
-CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
+from auvsim.paths import CONFIG_DIR
 
 
 def _final_depth_error(cfg, trim_rad: float) -> float:
@@ -30,16 +30,16 @@ def _final_depth_error(cfg, trim_rad: float) -> float:
 
 
 def test_offset_free_file_is_the_default_tuning_plus_the_input_disturbance() -> None:
-    default = load_controller_configs(str(CONFIGS / "controller.toml"))
-    free = load_controller_configs(str(CONFIGS / "controller_offset_free.toml"))
+    default = load_controller_configs(str(CONFIG_DIR / "controller.toml"))
+    free = load_controller_configs(str(CONFIG_DIR / "controller_offset_free.toml"))
     for variant in ("unconstrained", "constrained"):
         assert free[variant].kalman_input_disturbance_std > 0
         assert free[variant].replace(kalman_input_disturbance_std=0.0) == default[variant]
 
 
 def test_offset_free_configuration_removes_the_trim_offset() -> None:
-    default = load_controller_configs(str(CONFIGS / "controller.toml"))["constrained"]
-    free = load_controller_configs(str(CONFIGS / "controller_offset_free.toml"))["constrained"]
+    default = load_controller_configs(str(CONFIG_DIR / "controller.toml"))["constrained"]
+    free = load_controller_configs(str(CONFIG_DIR / "controller_offset_free.toml"))["constrained"]
     assert abs(_final_depth_error(default, 0.01)) > 1.0          # the toolbox default: ~1.8 m off
     assert abs(_final_depth_error(free, 0.01)) < 0.02
     assert abs(_final_depth_error(free, 0.0)) < 0.02             # and nothing lost without offset
@@ -53,6 +53,6 @@ def test_base_file_errors_name_the_key(tmp_path: Path) -> None:
     f.write_text('base = "c.toml"\n')
     with pytest.raises(ValueError, match="base: .*cycle"):
         load_controller_configs(str(f))
-    f.write_text(f'base = "{CONFIGS / "controller.toml"}"\n[mpc]\nnot_a_key = 1\n')
+    f.write_text(f'base = "{CONFIG_DIR / "controller.toml"}"\n[mpc]\nnot_a_key = 1\n')
     with pytest.raises(ValueError, match="not_a_key: unknown MPC setting"):
         load_controller_configs(str(f))

@@ -8,7 +8,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from pathlib import Path
 
 import numpy as np
 
@@ -17,8 +16,8 @@ from auvsim.sim.factories import controller_config, paper_plant
 from auvsim.config.scenario import load_scenario
 from mpc import MPC, QPStatus, paper_model
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "experiments" / "configs" / "paper_reproduction.toml"
+from auvsim.paths import CONFIG_DIR
+SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
 
 def test_paper_reproduction_is_identical_with_daqp_and_dense() -> None:

@@ -3,30 +3,20 @@ summary, load_run and compare_runs."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "experiments" / "configs" / "paper_reproduction.toml"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"{name}_outputs", ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[f"{name}_outputs"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from auvsim.paths import CONFIG_DIR
+PAPER = CONFIG_DIR / "paper_reproduction.toml"
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def runs(tmp_path_factory: pytest.TempPathFactory, experiment_script) -> dict[str, Path]:
     base = tmp_path_factory.mktemp("outputs")
-    dc = _load("depth_change")
+    dc = experiment_script("depth_change", "depth_change_outputs")
     out = {"mpc": base / "mpc", "pid": base / "pid"}
     assert dc.main(["--out", str(out["mpc"]), "--plant", "linearized", "--duration", "30", "--seed", "7",
                     "--headless"]) == 0
@@ -35,10 +25,10 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return out
 
 
-def test_config_toml_as_scenario_reproduces_the_run_bit_for_bit(runs: dict[str, Path], tmp_path: Path) -> None:
+def test_config_toml_as_scenario_reproduces_the_run_bit_for_bit(runs: dict[str, Path], tmp_path: Path, experiment_script) -> None:
     for name, run in runs.items():
         again = tmp_path / name
-        assert _load("depth_change").main(["--out", str(again), "--scenario", str(run / "config.toml"),
+        assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(again), "--scenario", str(run / "config.toml"),
                                            "--headless"]) == 0  # seed and duration come from config.toml
         a, b = np.load(run / "arrays.npz"), np.load(again / "arrays.npz")
         for key in a.files:
@@ -81,8 +71,8 @@ def test_max_abs_delta_is_the_planes_actual_angle(tmp_path: Path) -> None:
     assert m["max_abs_delta_rad"] < 0.95 * m["max_abs_delta_cmd_rad"]  # the lag shows
 
 
-def test_the_summary_reads_as_a_table(runs: dict[str, Path], capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
-    assert _load("depth_change").main(["--out", str(tmp_path / "p"), "--plant", "linearized", "--controller", "pid",
+def test_the_summary_reads_as_a_table(runs: dict[str, Path], capsys: pytest.CaptureFixture, tmp_path: Path, experiment_script) -> None:
+    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(tmp_path / "p"), "--plant", "linearized", "--controller", "pid",
                                        "--duration", "12", "--headless"]) == 0
     text = capsys.readouterr().out
     assert "controller pid" in text and "plant linearized" in text
@@ -93,11 +83,11 @@ def test_the_summary_reads_as_a_table(runs: dict[str, Path], capsys: pytest.Capt
 
 
 def test_a_diverged_run_is_compared_on_its_own_window(tmp_path: Path, capsys: pytest.CaptureFixture,
-                                                      diverging_vehicle: float) -> None:
+                                                      diverging_vehicle: float, experiment_script) -> None:
     scenario = tmp_path / "up.toml"
     scenario.write_text(PAPER.read_text().replace('kind = "paper"', 'kind = "mujoco"'))
     out = tmp_path / "up"
-    assert _load("depth_change").main(["--out", str(out), "--scenario", str(scenario), "--duration", "60",
+    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(out), "--scenario", str(scenario), "--duration", "60",
                                        "--headless"]) == 3
     m = json.loads((out / "metrics.json").read_text())
     n = m["metrics"]["n_samples"]
@@ -107,7 +97,7 @@ def test_a_diverged_run_is_compared_on_its_own_window(tmp_path: Path, capsys: py
     assert f"same window: 0 to {n * 0.2:.1f} s" in capsys.readouterr().out
 
 
-def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path) -> None:
+def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path, experiment_script) -> None:
     from rerun.chunk import RrdReader
 
     from auvsim.results.runs import load_run
@@ -119,7 +109,7 @@ def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path) -> Non
     assert loaded.metrics["metrics"]["iae_depth"] > 0 and loaded.units["signal_depth_m"] == "m"
 
     out = tmp_path / "cmp"
-    assert _load("compare_runs").main([str(runs["mpc"]), str(runs["pid"]), "--out", str(out)]) == 0
+    assert experiment_script("compare_runs", "compare_runs_outputs").main([str(runs["mpc"]), str(runs["pid"]), "--out", str(out)]) == 0
     for name in ("compare_depth.png", "compare_delta.png", "compare_pitch.png", "recording.rrd", "comparison.txt"):
         assert (out / name).stat().st_size > 0, name
     cmp = json.loads((out / "comparison.json").read_text())

@@ -7,16 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from auvsim.config.scenario import PLANT_KINDS, PlantSpec, Scenario, ScenarioError, load_scenario, scenario_from_mapping
+from auvsim.paths import CONFIG_DIR
 from auvsim.results.provenance import dumps_toml
-from auvsim.config.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping
-
-CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
-
-
-def _write(tmp_path: Path, text: str) -> Path:
-    p = tmp_path / "s.toml"
-    p.write_text(text)
-    return p
 
 
 @pytest.mark.parametrize(
@@ -35,17 +28,40 @@ def _write(tmp_path: Path, text: str) -> Path:
         ("[disturbance]\nmeasured = 1\n", "disturbance.measured"),  # bool, not int
     ],
 )
-def test_bad_values_name_file_and_key(tmp_path: Path, text: str, key: str) -> None:
-    path = _write(tmp_path, text)
+def test_bad_values_name_file_and_key(tmp_path: Path, text: str, key: str, scenario_file) -> None:
+    path = scenario_file(text)
     with pytest.raises(ScenarioError) as err:
         load_scenario(path)
     assert str(path) in str(err.value)
     assert key in str(err.value)
 
 
-def test_invalid_toml_and_missing_file_are_reported(tmp_path: Path) -> None:
+def test_a_renamed_key_is_one_line_naming_its_new_name(scenario_file) -> None:
+    path = scenario_file("[plant]\nbuoyancy_offset_N = 10.0\n")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg
+    assert "'plant.buoyancy_offset_N'" in msg and "'plant.excess_weight_N'" in msg
+    with pytest.raises(ScenarioError, match="use 'plant.excess_weight_N'"):
+        Scenario().with_values({"plant.buoyancy_offset_N": 10.0})
+
+
+def test_excess_weight_is_weight_minus_buoyancy_on_the_vehicle() -> None:
+    """The sign the name states: +10 N of excess weight makes W - B of the flown vehicle 10 N
+    larger than the nominal vehicle's (VehicleVariant.net_buoyancy_N is B - W)."""
+    from auvsim.plant.mujoco_plant import vehicle_variant
+    from auvsim.plant.vehicle import Vehicle
+
+    nominal = Vehicle()
+    heavy = Vehicle(vehicle_variant(PlantSpec(excess_weight_N=10.0)))
+    assert heavy.weight_N - heavy.buoyancy_N == pytest.approx(nominal.weight_N - nominal.buoyancy_N + 10.0, abs=1e-6)
+    assert PLANT_KINDS == ("paper", "linearized", "mujoco")
+
+
+def test_invalid_toml_and_missing_file_are_reported(tmp_path: Path, scenario_file) -> None:
     with pytest.raises(ScenarioError, match="not valid TOML"):
-        load_scenario(_write(tmp_path, "[plant\n"))
+        load_scenario(scenario_file("[plant\n"))
     with pytest.raises(ScenarioError, match="not found"):
         load_scenario(tmp_path / "nope.toml")
 
@@ -69,7 +85,7 @@ def test_with_values_validates_and_replaces() -> None:
         s.with_values({"plant.nope": 1.0})
 
 
-@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("*.toml")), ids=lambda p: p.name)
 def test_shipped_scenarios_load(path: Path) -> None:
     if path.name.startswith("controller") or path.parent.name != "configs":
         pytest.skip("controller tuning, not a scenario")
@@ -86,8 +102,8 @@ def test_shipped_scenarios_load(path: Path) -> None:
         ("[reference]\ninitial_depth_m = 2.0\n[plant]\ninitial_depth_offset_m = -3.0\n", "plant.initial_depth_offset_m"),
     ],
 )
-def test_inconsistent_values_name_the_key(tmp_path: Path, text: str, key: str) -> None:
-    path = _write(tmp_path, text)
+def test_inconsistent_values_name_the_key(tmp_path: Path, text: str, key: str, scenario_file) -> None:
+    path = scenario_file(text)
     with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
         load_scenario(path)
 
@@ -105,7 +121,7 @@ def test_sensor_delay_must_be_whole_samples() -> None:
     ("[controller.overrides]\nduweights = 1.0\n", "controller.overrides.duweights"),
     ("[controller.pid]\nkp_dpeth = 1.0\n", "controller.pid.kp_dpeth"),
 ])
-def test_misspelt_controller_keys_are_errors_whatever_flies(tmp_path: Path, text: str, key: str) -> None:
-    path = _write(tmp_path, text)
+def test_misspelt_controller_keys_are_errors_whatever_flies(tmp_path: Path, text: str, key: str, scenario_file) -> None:
+    path = scenario_file(text)
     with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
         load_scenario(path)

@@ -74,7 +74,7 @@ def test_gauss_markov_stationary_variance_and_correlation_time() -> None:
 def test_wave_gravity_is_the_vehicle_scenes() -> None:
     import mujoco
 
-    from auvsim.plant.disturbance import SCENE
+    from auvsim.paths import MODELS_SCENE as SCENE
 
     m = mujoco.MjModel.from_xml_path(str(SCENE))
     assert scene_gravity_mps2() == pytest.approx(float(np.linalg.norm(m.opt.gravity)), rel=1e-12)

@@ -22,7 +22,7 @@ import pytest
 from auvsim.study import ResultStore, RunStatus, VersionMismatch, load_study, run_sweep
 from auvsim.study.execute import DaskExecutor, RunContext, execute_run
 
-REPO = Path(__file__).resolve().parents[1]
+from auvsim.paths import EXPERIMENTS_DIR, REPO_ROOT
 
 from study_files import STUDY, write_study  # noqa: E402
 
@@ -149,9 +149,9 @@ def _session_members(sid: int) -> list[int]:
 
 
 def _start_cli(study_path: Path, out: Path) -> subprocess.Popen:
-    cmd = [sys.executable, str(REPO / "experiments" / "mismatch_sweep.py"), "--config", str(study_path), "--out",
+    cmd = [sys.executable, str(EXPERIMENTS_DIR / "mismatch_sweep.py"), "--config", str(study_path), "--out",
            str(out), "--workers", "2", "--no-progress"]
-    return subprocess.Popen(cmd, cwd=REPO, env={**os.environ, "MUJOCO_GL": "disable"}, stdout=subprocess.PIPE,
+    return subprocess.Popen(cmd, cwd=REPO_ROOT, env={**os.environ, "MUJOCO_GL": "disable"}, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True)
 
 
@@ -198,8 +198,8 @@ def test_sigterm_stops_like_ctrl_c_and_the_sweep_resumes(tmp_path: Path) -> None
     assert proc.returncode == 143 and b"interrupted by signal SIGTERM" in err and b"Traceback" not in err, err
     assert not _session_members(proc.pid)
     n_before = len(ResultStore(out).done())
-    done = subprocess.run([sys.executable, str(REPO / "experiments" / "mismatch_sweep.py"), "--config",
-                           str(study_path), "--out", str(out), "--workers", "2", "--no-progress"], cwd=REPO,
+    done = subprocess.run([sys.executable, str(EXPERIMENTS_DIR / "mismatch_sweep.py"), "--config",
+                           str(study_path), "--out", str(out), "--workers", "2", "--no-progress"], cwd=REPO_ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     ids = [r.id for r in _stored(out)]

@@ -3,7 +3,6 @@ any folder exists; sampling methods, noise seeds, deterministic runs, kinds as g
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -12,21 +11,14 @@ import numpy as np
 import pytest
 
 from auvsim.study import PlanTooLarge, StudyError, load_study
+from auvsim.paths import CONTROLLER_TOML, EXPERIMENTS_DIR
 from auvsim.study.plan import monte_carlo_draws, plan_size, unit_points
 
-REPO = Path(__file__).resolve().parents[1]
-CLI = REPO / "experiments" / "mismatch_sweep.py"
+CLI = EXPERIMENTS_DIR / "mismatch_sweep.py"
 
 from study_files import STUDY, write_study  # noqa: E402
 
 GOOD = STUDY.replace('"disturbance.current_ned_mps" = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.05]]\n', "")  # 8 runs
-
-
-def _cli():
-    spec = importlib.util.spec_from_file_location("mismatch_sweep_cli", CLI)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _setup(tmp: Path, study: str = GOOD, duration: float = 8.0, controller: str = "controller.toml",
@@ -49,7 +41,7 @@ def _bad_inputs(tmp: Path) -> list[tuple[str, list[str], str]]:
     case("missing_controller_file", "nope.toml", controller="nope.toml")
     d = tmp / "bad_controller_values"
     d.mkdir()
-    (d / "ctrl.toml").write_text((REPO / "experiments/configs/controller.toml").read_text().replace("Ts = 0.2",
+    (d / "ctrl.toml").write_text((CONTROLLER_TOML).read_text().replace("Ts = 0.2",
                                                                                                     "Ts = -0.2"))
     p = _setup(d, controller="ctrl.toml")
     cases.append(("invalid_controller_file", ["--config", str(p), "--out", str(d / "out")], "Ts"))
@@ -99,8 +91,8 @@ def _bad_inputs(tmp: Path) -> list[tuple[str, list[str], str]]:
     return cases
 
 
-def test_every_bad_input_is_one_named_error_exit_2_and_no_folder(tmp_path: Path, capsys) -> None:
-    cli = _cli()
+def test_every_bad_input_is_one_named_error_exit_2_and_no_folder(tmp_path: Path, capsys, experiment_script) -> None:
+    cli = experiment_script("mismatch_sweep", "mismatch_sweep_cli")
     table = []
     for name, argv, expect in _bad_inputs(tmp_path):
         try:
@@ -128,9 +120,10 @@ def test_the_real_command_line_exits_2_without_a_traceback(tmp_path: Path) -> No
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
-def test_dry_run_prints_size_and_estimate_and_creates_nothing(tmp_path: Path, capsys) -> None:
+def test_dry_run_prints_size_and_estimate_and_creates_nothing(tmp_path: Path, capsys, experiment_script) -> None:
     p = _setup(tmp_path)
-    assert _cli().main(["--config", str(p), "--out", str(tmp_path / "out"), "--dry-run", "--workers", "2"]) == 0
+    cli = experiment_script("mismatch_sweep", "mismatch_sweep_cli")
+    assert cli.main(["--config", str(p), "--out", str(tmp_path / "out"), "--dry-run", "--workers", "2"]) == 0
     text = capsys.readouterr().out
     assert "tiny: 8 runs" in text and "estimated wall time on 2 core(s)" in text and "paper/mpc 4" in text
     assert not (tmp_path / "out").exists()

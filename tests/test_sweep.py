@@ -24,8 +24,8 @@ from auvsim.study import (ResultStore, RunRecord, RunStatus, StudyError, SweepEr
                           monte_carlo_samples, run_id, run_sweep, study_from_mapping, write_outputs)
 from auvsim.study.tables import scalar_metrics
 
-REPO = Path(__file__).resolve().parents[1]
-STUDIES = REPO / "experiments" / "configs" / "studies"
+from auvsim.paths import EXPERIMENTS_DIR, REPO_ROOT, STUDY_CONFIG_DIR
+STUDIES = STUDY_CONFIG_DIR
 
 from study_files import STUDY, write_study  # noqa: E402
 
@@ -237,14 +237,18 @@ def test_a_line_cut_by_a_kill_is_dropped_and_rerun(tmp_path: Path, reference_swe
     assert "pap" in (out / "results" / "gen-001" / "quarantine.jsonl").read_text()
 
 
+# Slow (70 s on two busy cores): resuming is covered in the default run by
+# test_interrupted_sweep_resumes_to_the_same_results, a killed driver by test_study_faults.
+# Run it with ``pytest -m slow tests/test_sweep.py``.
+@pytest.mark.slow
 def test_killed_command_line_sweep_resumes(tmp_path: Path) -> None:
     """SIGKILL the real script mid-sweep, run the same command again: every run once."""
     study_path = _write(tmp_path, duration=120.0)  # ~0.1 s a run: time to kill it mid-sweep
     out = tmp_path / "out"
-    cmd = [sys.executable, str(REPO / "experiments" / "mismatch_sweep.py"), "--config", str(study_path),
+    cmd = [sys.executable, str(EXPERIMENTS_DIR / "mismatch_sweep.py"), "--config", str(study_path),
            "--out", str(out), "--workers", "1", "--no-progress"]
     env = {**os.environ, "MUJOCO_GL": "disable"}
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if out.exists() and len([x for p in out.glob("results/gen-*/part-*.jsonl") for x in p.read_text().splitlines()]) >= 3:
@@ -254,7 +258,7 @@ def test_killed_command_line_sweep_resumes(tmp_path: Path) -> None:
     proc.wait()
     n_before = len(ResultStore(out).done())
     assert 3 <= n_before < 16
-    done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(cmd, cwd=REPO_ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     ids = [r["id"] for r in _lines(out)]
     assert len(ids) == 16 == len(set(ids))

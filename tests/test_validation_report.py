@@ -14,14 +14,8 @@ from auvsim.plant.vehicles import vehicle_names
 
 
 @pytest.mark.parametrize("name", ["remus100"])
-def test_validate_vehicle_writes_the_issue_keys(name: str, tmp_path) -> None:
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "validate_vehicle.py"
-    spec = importlib.util.spec_from_file_location("validate_vehicle", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+def test_validate_vehicle_writes_the_issue_keys(name: str, tmp_path, experiment_script) -> None:
+    mod = experiment_script("validate_vehicle")
     assert mod.main(["--vehicle", name, "--out", str(tmp_path)]) == 0
     j = json.loads((tmp_path / "validation.json").read_text())
     assert {d["name"] for d in j["derivatives"]} >= {"Z_w", "M_q", "Z_delta", "M_delta"}

@@ -30,10 +30,27 @@ from typing import Any, Literal, get_args, get_origin
 
 PlantKind = Literal["paper", "linearized", "mujoco"]
 ControllerKind = Literal["mpc", "mpc_unconstrained", "pid"]
+#: The plant kinds (:func:`auvsim.sim.factories.build_plant`) and controller kinds
+#: (:func:`auvsim.sim.factories.build_controller`) a scenario, a study or a command line may name.
+PLANT_KINDS: tuple[str, ...] = get_args(PlantKind)
+CONTROLLER_KINDS: tuple[str, ...] = get_args(ControllerKind)
 
 
 class ScenarioError(ValueError):
     """A scenario value is missing, unknown, of the wrong type or out of range."""
+
+
+#: Keys of earlier versions -> the key that replaced them (the old key is an error naming the new).
+RENAMED_KEYS: dict[str, str] = {
+    # W - B was called an "offset" while VehicleVariant.net_buoyancy_N is B - W: the name now says the sign
+    "plant.buoyancy_offset_N": "plant.excess_weight_N",
+}
+
+
+def _check_renamed(dotted: str, source: str) -> None:
+    """A key of an earlier version is one line naming its new name."""
+    if dotted in RENAMED_KEYS:
+        raise ScenarioError(f"{source}: key {dotted!r} was renamed: use {RENAMED_KEYS[dotted]!r}")
 
 
 def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
@@ -41,7 +58,7 @@ def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = Fa
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class RunTiming:
     """Timing of a run."""
 
     duration_s: float = field(default=120.0, metadata=_rng(0.0, 1e6, lo_open=True))
@@ -73,8 +90,9 @@ class PlantSpec:
     #: Which vehicle (a folder of models/, ``Vehicle.load``) the mujoco and linearized plants fly.
     vehicle: str = "auv"
     speed_mps: float = field(default=5.0, metadata=_rng(0.5, 15.0))
-    #: Weight minus buoyancy, N; positive is heavy (sinks), negative light.
-    buoyancy_offset_N: float = field(default=0.0, metadata=_rng(-500.0, 500.0))
+    #: Excess weight W - B added to the vehicle's own, N: positive is heavy (sinks), negative
+    #: light (the vehicle's ``VehicleVariant.net_buoyancy_N`` is the opposite sign, B - W).
+    excess_weight_N: float = field(default=0.0, metadata=_rng(-500.0, 500.0))
     #: Vertical distance of the centre of gravity below the centre of buoyancy, m.
     cg_cb_distance_m: float | None = field(default=None, metadata=_rng(0.0, 1.0))
     added_mass_scale: float = field(default=1.0, metadata=_rng(0.0, 5.0))
@@ -164,7 +182,7 @@ class Scenario:
     """A complete closed-loop scenario (see module docstring)."""
 
     name: str = "scenario"
-    run: RunSpec = RunSpec()
+    run: RunTiming = RunTiming()
     reference: ReferenceSpec = ReferenceSpec()
     plant: PlantSpec = PlantSpec()
     disturbance: DisturbanceSpec = DisturbanceSpec()
@@ -181,6 +199,7 @@ class Scenario:
         """A copy with dotted keys replaced, e.g. ``{"plant.speed_mps": 4.0}``; validated."""
         data = self.to_dict()
         for dotted, value in values.items():
+            _check_renamed(dotted, self.source)
             node = data
             parts = dotted.split(".")
             for part in parts[:-1]:
@@ -284,6 +303,8 @@ def _coerce(tp: Any, value: Any, key: str, source: str, meta: Mapping[str, Any])
 def _build(cls: type, mapping: Mapping[str, Any], source: str, prefix: str) -> Any:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    for key in mapping:
+        _check_renamed(f"{prefix}.{key}" if prefix else key, source)
     unknown = sorted(set(mapping) - set(fields))
     if unknown:
         where = f"{prefix}." if prefix else ""

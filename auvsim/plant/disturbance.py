@@ -51,12 +51,12 @@ from pathlib import Path
 import numpy as np
 
 from auvsim.config.scenario import DisturbanceSpec
+from auvsim.paths import MODELS_SCENE
 
-SCENE = Path(__file__).resolve().parents[2] / "models" / "scene.xml"
 
 
 @functools.lru_cache(maxsize=1)
-def scene_gravity_mps2(scene: Path = SCENE) -> float:
+def scene_gravity_mps2(scene: Path = MODELS_SCENE) -> float:
     """|g| of the scene's ``<option gravity>``, m/s^2: one value for the vehicle and the waves."""
     option = ET.parse(scene).getroot().find("option")
     if option is None or "gravity" not in option.attrib:

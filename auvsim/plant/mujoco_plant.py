@@ -46,12 +46,12 @@ def nominal_vehicle_numbers(name: str = DEFAULT_VEHICLE) -> dict[str, float]:
 def vehicle_variant(spec: PlantSpec, physics_dt_s: float | None = None, source: str = "<scenario>") -> VehicleVariant:
     """The VehicleVariant of a scenario's plant table.
 
-    ``buoyancy_offset_N`` is weight minus buoyancy added to the MJCF's own net buoyancy
+    ``excess_weight_N`` is weight minus buoyancy added to the MJCF's own net buoyancy
     (positive: heavier than nominal). Unset scale factors keep the MJCF values.
     """
     net = None
-    if spec.buoyancy_offset_N != 0.0:
-        net = nominal_vehicle_numbers(spec.vehicle)["net_buoyancy_N"] - spec.buoyancy_offset_N
+    if spec.excess_weight_N != 0.0:
+        net = nominal_vehicle_numbers(spec.vehicle)["net_buoyancy_N"] - spec.excess_weight_N
     try:
         return VehicleVariant(
             net_buoyancy_N=net,

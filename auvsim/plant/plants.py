@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.signal import cont2discrete
 
 from auvsim.plant import frames
 
@@ -148,12 +148,10 @@ class LinearPlant:
             n = 5
         else:  # the plane angle is the command: delta is an input, not a state
             Ac, Bc, n = self.A, np.hstack([self.B, self.E]), 4
-        M = np.zeros((n + 2, n + 2))
-        M[:n, :n] = Ac
-        M[:n, n:] = Bc
-        eM = expm(M * duration_s)  # Van Loan: [[Phi, Gamma], [0, I]]
+        # scipy's ZOH (Van Loan, one expm): the discretisation mpc.model uses too
+        Ad, Bd, _, _, _ = cont2discrete((Ac, Bc, np.eye(n), np.zeros((n, 2))), duration_s, method="zoh")
         Phi, Gamma = np.zeros((5, 5)), np.zeros((5, 2))
-        Phi[:n, :n], Gamma[:n] = eM[:n, :n], eM[:n, n:]
+        Phi[:n, :n], Gamma[:n] = Ad, Bd
         if n == 4:
             Gamma[4, 0] = 1.0  # delta follows the command at once
         hit = (Phi, Gamma)

@@ -40,13 +40,11 @@ import numpy as np
 
 from auvsim.plant.hydrodynamics import VELOCITY_FACTORS, WRENCH_COMPONENTS
 from auvsim.plant.propulsion import PropellerParams
+from auvsim.paths import MODELS_DIR
 
-__all__ = ["MODELS_DIR", "DEFAULT_VEHICLE", "HydroModelKind", "Coefficient", "FinSpec",
+__all__ = ["DEFAULT_VEHICLE", "HydroModelKind", "Coefficient", "FinSpec",
            "HullProfile", "HydroModel", "VehicleFileError", "vehicle_names", "vehicle_dir",
            "load_hydro_model", "ADDED_MASS_NAMES"]
-
-#: Folder of the shipped vehicles.
-MODELS_DIR: Path = Path(__file__).resolve().parents[2] / "models"
 
 #: The vehicle ``Vehicle()`` loads.
 DEFAULT_VEHICLE = "auv"

@@ -18,7 +18,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+from auvsim.paths import REPO_ROOT
 
 #: Distributions whose versions decide a result.
 TRACKED_PACKAGES: tuple[str, ...] = (

@@ -13,20 +13,18 @@ The controller always uses eq. 13 (that is the point of the study); only the pla
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from auvsim.cli import InputError
-from auvsim.config.scenario import Scenario, ScenarioError
+from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS, Scenario, ScenarioError
+from auvsim.paths import CONFIG_DIR
 from auvsim.plant.plants import LinearPlant, Plant
 from auvsim.results.metrics import Bounds
-from auvsim.results.provenance import REPO_ROOT
 from mpc import MPCConfig, load_controller_configs, paper_model
-
-CONFIG_DIR = REPO_ROOT / "experiments" / "configs"
 
 
 def resolve_config_path(scenario: Scenario, name: str) -> Path:
@@ -72,6 +70,16 @@ def controller_bounds(cfg: MPCConfig, output_names: tuple[str, ...]) -> Bounds:
                   theta_rad=theta)
 
 
+def physical_bounds(scenario: Scenario, output_names: Sequence[str]) -> Bounds:
+    """The physical bounds every controller of a study is judged against: the constrained MPC's
+    (experiments/configs/controller.toml ``[constraints]``), for the MPC and the PID alike
+    (no bounds when the scenario's controller file has no usable constrained table)."""
+    try:
+        return controller_bounds(controller_config(scenario, "constrained"), tuple(output_names))
+    except (ValueError, OSError, KeyError):
+        return Bounds()
+
+
 def build_controller(scenario: Scenario, kind: str | None = None, variant: str | None = None) -> Any:
     """The controller of ``scenario`` (``kind`` / ``variant`` override the scenario's)."""
     from mpc import MPC, AnalyticMPC
@@ -88,7 +96,7 @@ def build_controller(scenario: Scenario, kind: str | None = None, variant: str |
         # The PID samples at the MPC's Ts unless its table says otherwise.
         table = {"Ts": controller_config(scenario).Ts, **dict(scenario.controller.pid)}
         return CascadedPID.from_mapping(table, model=model, source=f"{scenario.source} [controller.pid]")
-    raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} is not mpc, mpc_unconstrained or pid")
+    raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} is not one of {', '.join(CONTROLLER_KINDS)}")
 
 
 def paper_plant() -> LinearPlant:
@@ -120,12 +128,12 @@ def build_plant(scenario: Scenario, kind: str | None = None, physics_dt_s: float
             return plant
     except TrimError as exc:
         p = scenario.plant
-        keys = ", ".join(f"plant.{k} = {getattr(p, k)}" for k in ("speed_mps", "buoyancy_offset_N", "cg_cb_distance_m")
+        keys = ", ".join(f"plant.{k} = {getattr(p, k)}" for k in ("speed_mps", "excess_weight_N", "cg_cb_distance_m")
                          if getattr(p, k) is not None)
         raise ScenarioError(
             f"{scenario.source}: the vehicle cannot fly level with keys {keys} at depth "
             f"{scenario.reference.initial_depth_m + p.initial_depth_offset_m} m: {' '.join(str(exc).split())}") from None
-    raise ScenarioError(f"{scenario.source}: key 'plant.kind' = {kind!r} is not paper, linearized or mujoco")
+    raise ScenarioError(f"{scenario.source}: key 'plant.kind' = {kind!r} is not one of {', '.join(PLANT_KINDS)}")
 
 
 def vehicle_drawing(name: str | None = None) -> Any:

@@ -130,18 +130,6 @@ def _get(kind: str, key: str, build: Callable[[], Any], use_cache: bool) -> Any:
     return hit
 
 
-def physical_bounds(scenario: Any, output_names: Sequence[str]) -> Any:
-    """The physical bounds every controller is judged against: the constrained MPC's
-    (experiments/configs/controller.toml ``[constraints]``), for the MPC and the PID alike."""
-    from auvsim.sim.factories import controller_bounds, controller_config
-    from auvsim.results.metrics import Bounds
-
-    try:
-        return controller_bounds(controller_config(scenario, "constrained"), tuple(output_names))
-    except (ValueError, OSError, KeyError):
-        return Bounds()
-
-
 def decimated_trace(result: Any, dt_s: float) -> dict[str, Any] | None:
     """The run's true depth and reference every ``dt_s`` s (None when ``dt_s`` is 0)."""
     if dt_s <= 0 or result.n_samples == 0:
@@ -163,7 +151,7 @@ def _version_dict(ctx: RunContext) -> dict[str, Any]:
 def execute_run(spec: RunSpec, ctx: RunContext, attempts: int = 1) -> RunRecord:
     """Fly one run and return its record (never raises for a bad run)."""
     from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, build_plant
+    from auvsim.sim.factories import build_controller, build_plant, physical_bounds
     from auvsim.results.metrics import run_metrics
 
     if spec.id in ctx.crash_ids:  # test hook: a segfault in this run

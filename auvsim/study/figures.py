@@ -189,7 +189,7 @@ def write_recording(study: Study, specs: Sequence[RunSpec], records: Mapping[str
     from auvsim.sim.factories import build_controller, build_plant
     from auvsim.results.metrics import run_metrics
     from auvsim.results.recording import write_runs
-    from auvsim.study.execute import physical_bounds
+    from auvsim.sim.factories import physical_bounds
 
     idx = choose_recorded(study, specs, records)
     if not idx:

@@ -22,7 +22,7 @@ range is a :class:`StudyError` naming the study file and the key)::
 
     [grid]                                   # cartesian product of the listed values
     "plant.speed_mps" = [3.0, 5.0, 7.0]
-    "plant.buoyancy_offset_N" = [-20.0, 0.0, 20.0]
+    "plant.excess_weight_N" = [-20.0, 0.0, 20.0]
     "plant.kind" = ["paper", "mujoco"]       # a grid over plant.kind / controller.kind
                                              # replaces `plants` / `controllers` for the grid
 
@@ -49,14 +49,14 @@ range is a :class:`StudyError` naming the study file and the key)::
     include_all = true                       # also run every source together
     [attribution.nominal]                    # overrides defining "no mismatch"
     [attribution.sources.buoyancy]           # a source: a named set of dotted overrides
-    "plant.buoyancy_offset_N" = 20.0
+    "plant.excess_weight_N" = 20.0
 
     [ladder]                                 # the same scenarios on a ladder of plants
     plants = ["paper", "linearized", "mujoco"]   # optional controllers, seeds: default the study's
     [ladder.cases.nominal]                   # named override sets (default: one, no overrides)
 
     [output]
-    heatmap_axes = ["plant.speed_mps", "plant.buoyancy_offset_N"]   # default: first two grid keys
+    heatmap_axes = ["plant.speed_mps", "plant.excess_weight_N"]   # default: first two grid keys
     heatmap_metrics = ["iae_depth", "max_abs_depth_error_m"]
     record_runs = 6                          # runs re-flown into recording.rrd (0: none)
     trace_dt_s = 1.0                         # depth trace kept per run, s (0: none)
@@ -116,10 +116,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from auvsim.config.scenario import Scenario, ScenarioError, scenario_from_mapping
+from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS, Scenario, ScenarioError, scenario_from_mapping
 
-PLANT_KINDS: tuple[str, ...] = ("paper", "linearized", "mujoco")
-CONTROLLER_KINDS: tuple[str, ...] = ("mpc", "mpc_unconstrained", "pid")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "choice")
 SAMPLING_METHODS: tuple[str, ...] = ("random", "lhs", "sobol", "saltelli")
 #: Plants integrated by MuJoCo's physics step (the linearised plant is discretised exactly).

@@ -26,7 +26,8 @@ from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
-from auvsim.results.provenance import REPO_ROOT, git_revision, package_versions
+from auvsim.paths import REPO_ROOT
+from auvsim.results.provenance import git_revision, package_versions
 
 #: Packages whose code runs inside a run (their versions decide its numbers).
 RESULT_PACKAGES: tuple[str, ...] = ("mujoco", "numpy", "scipy", "osqp", "daqp")
