@@ -284,26 +284,28 @@ class VehicleLinearization:
 # ---------------------------------------------------------------------------------------
 
 
+def _named_or_only(m: mujoco.MjModel, obj: mujoco.mjtObj, name: str | None, candidates: list[int],
+                   option: str, kind: str, several: str) -> int:
+    """The id of object ``name`` of ``m`` or, without a name, of the only candidate (``option``:
+    the argument named in errors; ``several``: the message when there is not exactly one)."""
+    if name is None:
+        if len(candidates) != 1:
+            raise ValueError(f"{option}: {several}")
+        return candidates[0]
+    oid = mujoco.mj_name2id(m, obj, name)
+    if oid < 0:
+        raise ValueError(f"{option}: no {kind} {name!r} in the model")
+    return oid
+
+
 def _plane_indices(m: mujoco.MjModel, joint_name: str | None, actuator_name: str | None):
-    if joint_name is None:
-        hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-        if len(hinges) != 1:
-            raise ValueError(f"joint_name: the model has {len(hinges)} hinge joints; name the plane's")
-        jid = hinges[0]
-    else:
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint_name)
-        if jid < 0:
-            raise ValueError(f"joint_name: no joint {joint_name!r} in the model")
-    if actuator_name is None:
-        acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == jid
-                and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
-        if len(acts) != 1:
-            raise ValueError(f"actuator_name: {len(acts)} actuators drive joint {jid}; name the servo")
-        aid = acts[0]
-    else:
-        aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name)
-        if aid < 0:
-            raise ValueError(f"actuator_name: no actuator {actuator_name!r} in the model")
+    hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    jid = _named_or_only(m, mujoco.mjtObj.mjOBJ_JOINT, joint_name, hinges, "joint_name", "joint",
+                         f"the model has {len(hinges)} hinge joints; name the plane's")
+    acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == jid
+            and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
+    aid = _named_or_only(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name, acts, "actuator_name", "actuator",
+                         f"{len(acts)} actuators drive joint {jid}; name the servo")
     return jid, aid
 
 
