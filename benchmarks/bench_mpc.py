@@ -7,7 +7,8 @@ sequence is then replayed, sample by sample, to one controller per backend ("daq
 sample, so that all four are timed side by side under the same machine load:
 
     step      wall time of ``step()`` (perf_counter around the call): input checks,
-              estimator, QP vectors, solve, KKT check, plan, record
+              estimator, QP vectors, certificate or solve and KKT check, time update,
+              record (its plan y_pred / u_pred is computed when first read, not here)
     cpu       the same call timed with ``time.process_time`` (CPU time of this process:
               less inflated than wall time when other processes compete for the cores)
     / analytic  the median step time over the analytic gain's, the floor of any step that
@@ -15,6 +16,14 @@ sample, so that all four are timed side by side under the same machine load:
               machine the absolute numbers inflate, the ratio much less
     solver    the solvers' own reported time (ControlStep.solve_time_s)
     outside   the share of the step spent outside the solver, 1 - sum(solver) / sum(step)
+    called    the share of steps on which a solver ran: on the others the unconstrained
+              minimiser satisfied every row and is the exact answer (mpc.controller, step
+              4a; not for "dense"); the step time over the solver-called steps alone is
+              printed below the table
+
+For timings on a loaded shared machine, run it at real-time priority on one core (Linux,
+root): ``chrt -f 10 taskset -c 1 python benchmarks/bench_mpc.py``; the load average is
+printed and recorded with the results.
 
 Scenario ``step30``: a 30 m step, long enough that the pitch bound (soft, 0.35 rad) and the
 plane-rate bound are active on a good part of the manoeuvre (``active`` = the fraction of
@@ -71,6 +80,7 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
     step_s = {k: [] for k in KINDS}
     cpu_s = {k: [] for k in KINDS}
     solve_s = {k: [] for k in KINDS}
+    called = {k: [] for k in KINDS}                      # did a solver run on this step?
     statuses = {k: Counter() for k in KINDS}
     active = []
     u_dev = {k: 0.0 for k in KINDS}
@@ -95,6 +105,7 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
                         step_s[name].append(dt)
                         cpu_s[name].append(dc)
                         solve_s[name].append(st.solve_time_s)
+                        called[name].append(st.iterations > 0 or st.solver_status != 0)
                         statuses[name][st.status.name] += 1
                         u_dev[name] = max(u_dev[name], abs(st.u[0] - loop.u[k, 0]))
                         if name == "daqp":
@@ -108,6 +119,7 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
         t = np.array(step_s[name]) * 1e6
         s = np.array(solve_s[name]) * 1e6
         tc = np.array(cpu_s[name]) * 1e6
+        ran = np.array(called[name], bool)
         rows.append({
             "backend": name, "n_steps": int(t.size),
             "step_us_median": float(np.median(t)), "step_us_p90": float(np.percentile(t, 90)),
@@ -117,6 +129,10 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
             "cpu_median_over_analytic": float(np.median(tc)) / floor_cpu,
             "solver_us_median": float(np.median(s)), "solver_us_p99": float(np.percentile(s, 99)),
             "outside_share": float(1.0 - s.sum() / t.sum()),
+            "solver_called_fraction": float(ran.mean()),
+            "step_us_median_solver_called": float(np.median(t[ran])) if ran.any() else None,
+            "step_us_p99_solver_called": float(np.percentile(t[ran], 99)) if ran.any() else None,
+            "outside_share_solver_called": float(1.0 - s[ran].sum() / t[ran].sum()) if ran.any() else None,
             "max_u_difference_from_daqp_loop_rad": u_dev[name],
             "status_counts": dict(statuses[name]),
         })
@@ -141,6 +157,12 @@ def print_table(res: dict) -> None:
               f"{r['median_over_analytic']:>10.2f}{r['cpu_median_over_analytic']:>9.2f}{r['solver_us_median']:>12.1f}"
               f"{r['solver_us_p99']:>12.1f}{100 * r['outside_share']:>8.0f}%  "
               f"{r['max_u_difference_from_daqp_loop_rad']:>17.1e}  {st}")
+    for r in res["rows"]:
+        if r["step_us_median_solver_called"] is not None and r["solver_called_fraction"] < 1.0:
+            print(f"{r['backend']}: a solver ran on {100 * r['solver_called_fraction']:.0f} % of steps (the others: the "
+                  f"unconstrained certificate, mpc.controller step 4a); on those steps median "
+                  f"{r['step_us_median_solver_called']:.1f} us, p99 {r['step_us_p99_solver_called']:.1f} us, outside "
+                  f"the solver {100 * r['outside_share_solver_called']:.0f} %")
     print("times in microseconds (MPC.step wall time; cpu = process_time of the same call; solver = the "
           "solvers' own reported time); /analytic = median over the analytic gain's median (the floor); "
           "outside = share of the step not spent in the solver")

@@ -3,7 +3,8 @@
 Usage::
 
     python experiments/paper_reproduction.py --out runs/paper [--force] [--duration S] [--seed N]
-        [--scenario experiments/configs/paper_reproduction.toml] [--headless | --serve | ...] [--debug]
+        [--scenario experiments/configs/paper_reproduction.toml] [--controller-config FILE]
+        [--headless | --serve | ...] [--debug]
 
 Writes to ``--out``: figures 5-10 as PNGs (bounds labelled hard or soft), the plane rate
 with its bounds and the slack epsilon, ``metrics.json`` (per controller variant),
@@ -85,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulated time, s (default: scenario's)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise n(t)")
     ap.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO, help="scenario TOML")
+    ap.add_argument("--controller-config", default=None, metavar="FILE",
+                    help="controller file for both variants (scenario key controller.config, e.g. "
+                         "controller_sensor_matched.toml: the estimator told the sensors, no plane chatter "
+                         "on the soft pitch bound)")
     add_rerun_args(ap)
     add_common_args(ap)
     return ap
@@ -112,7 +117,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
     RunFolder.check(args.out, args.force)
     with reading_inputs():
         scenario = load_scenario(args.scenario)
-        scenario = apply_options(scenario, {"--duration": args.duration}, {"--duration": "run.duration_s"})
+        scenario = apply_options(scenario, {"--duration": args.duration, "--controller-config": args.controller_config},
+                                 {"--duration": "run.duration_s", "--controller-config": "controller.config"})
         configs = {name: controller_config(scenario, table) for name, (_, table) in VARIANTS.items()}
         controllers = {name: build_controller(scenario, kind=kind, variant=table)
                        for name, (kind, table) in VARIANTS.items()}

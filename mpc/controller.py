@@ -5,26 +5,39 @@ of :mod:`mpc.backends` (DAQP by default); ``AnalyticMPC(model, config)`` applies
 unconstrained optimum (eq. 10-12) as a gain computed once. Both follow the ``Controller``
 protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
 
-  1. inputs checked (shape, finiteness, meaning: a ValueError naming the array);
-  2. estimator (:mod:`mpc.estimator`, the one Kalman filter):
-     xa[k|k] = xa[k|k-1] + M (y(k) - C_a xa[k|k-1]);
+  1. inputs checked (shape, finiteness, meaning: a ValueError naming the array; the common
+     case is a few type and shape comparisons and one finiteness test on the whole buffer);
+  2. estimator (:mod:`mpc.estimator`, the one Kalman filter), one mat-vec:
+     [e; xa[k|k]] = [[-C_a, I], [I - M C_a, M]] [xa[k|k-1]; y(k)];
   3. QP parameter vector w = [xa[k|k]; u(k-1); r; v; 1] and, in one mat-vec, the QP's
      vectors [g; l; u] = K w (:mod:`mpc.qp`);
-  4. solve (MPC): the primary backend's answer is used only if its KKT residual
-     (:mod:`mpc.kkt`, two mat-vecs on the stacked [y; w; z]) is within the backend's
-     tolerance; otherwise the exact solver solves the same QP (SOLVED_EXACT_FALLBACK); the
-     plane is held only on a QP the exact solver certifies infeasible (INFEASIBLE);
-  5. plan: u(k) = u(k-1) + du(k) (clipped to the hard bounds at the last rounding bit) and,
-     in one mat-vec on [w; z], Y = f(w) + G dU, U = u(k-1) + Mb dU;
-  6. estimator time update xa[k+1|k] = A_a xa[k|k] + B_a u(k) + Bv_a v(k), as rows of the
-     plan's mat-vec (it is linear in [w; z] too), handed to the estimator (set_prior).
+  4. solve (MPC):
+     a. certificate: the moves' unconstrained minimiser dU0 = -Hm^-1 g_m with eps = 0 is
+        the QP's exact optimum when it satisfies every row (checked with the KKT check's
+        primal map, one mat-vec; the slack is decoupled from the moves and its linear cost
+        is >= 0, so eps = 0 is optimal too); its stationarity residual Hm dU0 + g_m is
+        computed and reported. SOLVED, no solver call (iterations 0, solver_status 0).
+        Not for the "dense" reference backend, which always solves;
+     b. otherwise the primary backend's answer is used only if its KKT residual
+        (:mod:`mpc.kkt`, two mat-vecs on the stacked buffer) is within the backend's
+        tolerance; otherwise the exact solver solves the same QP (SOLVED_EXACT_FALLBACK);
+        the plane is held only on a QP the exact solver certifies infeasible (INFEASIBLE);
+  5. u(k) = u(k-1) + du(k) (clipped to the hard bounds at the last rounding bit);
+  6. estimator time update xa[k+1|k] = A_a xa[k|k] + B_a u(k) + Bv_a v(k), one mat-vec on
+     [w; z] written into the estimator's prior;
+  7. the record: a ControlStep whose arrays are views of one copy of the buffer, and whose
+     plan Y = f(w) + G dU, U = u(k-1) + Mb dU (one mat-vec on [w; z]) is computed when
+     y_pred or u_pred is first read.
 
-Every per-step vector lives in one buffer s = [y (nc); w (nw); z (nz)] (duals, parameters,
-QP variables z = [dU; eps_s]) so that the fused maps above read slices of it, not copies.
+Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu)]
+(duals, innovation, parameters, QP variables z = [dU; eps_s], applied input) so that the
+fused maps above read and write slices of it, not copies; nothing is allocated per step but
+the record's copy of s[nc:] and what the solver returns.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -39,6 +52,18 @@ from .qp import CondensedQP, build_condensed_qp
 from .types import KKT_TOL, ControlStep, QPStatus
 
 __all__ = ["MPC", "AnalyticMPC"]
+
+_F8 = np.dtype(np.float64)
+_dot = np.dot
+_sum = np.add.reduce
+_max = np.maximum.reduce
+_new = object.__new__
+_set = object.__setattr__          # ControlStep is frozen: records are filled once, here
+_perf = time.perf_counter
+_SOLVED = Outcome.SOLVED
+_ST_SOLVED = QPStatus.SOLVED
+_ST_UNC = QPStatus.UNCONSTRAINED
+_ST_FB = QPStatus.SOLVED_EXACT_FALLBACK
 
 
 class _Base:
@@ -74,38 +99,53 @@ class _Base:
         self._vprev = config.disturbance_preview
         self._nm = qp.n_moves
         nc, nw, nz = qp.nc, qp.nw, qp.nz
-        self._s = np.zeros(nc + nw + nz)           # [y; w; z], see the module docstring
+        ny, nxa = self.ny, est.nxa
+        # s = [y (nc); e (ny); w (nw); z (nz); u (nu)]: duals, innovation, parameters, QP
+        # variables, applied input (see the module docstring).
+        self._o_e = nc
+        self._o_w = o_w = nc + ny
+        self._o_z = o_z = o_w + nw
+        self._o_u = o_u = o_z + nz
+        self._s = np.zeros(o_u + nu)
         self._y = self._s[:nc]                     # views into s
-        self._w = self._s[nc:nc + nw]
-        self._z = self._s[nc + nw:]
-        self._wz = self._s[nc:]                    # [w; z]
+        self._ew = self._s[nc:o_w + nxa]           # [e; xa[k|k]], the estimator's output
+        self._w = self._s[o_w:o_z]
+        self._z = self._s[o_z:o_u]
+        self._wz = self._s[o_w:o_u]                # [w; z]
+        self._ewz = self._s[nc:o_u]                # [e; w; z]: what the finite check reads
+        self._ones = np.ones(o_u - nc)
+        self._rec = self._s[nc:]                   # [e; w; z; u]: one copy per step record
         self._w[qp.w_one] = 1.0
         self._wr = self._w[qp.w_r]                 # views into w
         self._wv = self._w[qp.w_v]
-        # Plan [Y; U] = P [w; z]: Y = f + G dU (f = F w, mpc.qp), U = u(k-1) + Mb dU.
+        # Plan [Y; U] = P [w; z]: Y = f + G dU (f = F w, mpc.qp), U = u(k-1) + Mb dU; built
+        # lazily by the step record (mpc.types.ControlStep.y_pred / u_pred).
         nm = qp.n_moves
         self._pny = pny = p * ny
-        # With a Kalman filter its time update joins them (rows below U):
-        # xa[k+1|k] = Aa xa[k|k] + Ba (u(k-1) + du(k)) + Bva v(k), all read from [w; z].
         pnu = p * nu
-        nxa_rows = est.nxa if est.stateful else 0
-        P = np.zeros((pny + pnu + nxa_rows, nw + nz))
+        P = np.zeros((pny + pnu, nw + nz))
         P[:pny, :nw] = qp.Kall[qp.f_rows]
         P[:pny, nw:nw + nm] = qp.G
-        P[pny:pny + pnu, qp.w_u] = np.tile(np.eye(nu), (p, 1))
-        P[pny:pny + pnu, nw:nw + nm] = qp.Mb
-        if nxa_rows:
-            Tx = P[pny + pnu:]
+        P[pny:, qp.w_u] = np.tile(np.eye(nu), (p, 1))
+        P[pny:, nw:nw + nm] = qp.Mb
+        self._P = np.ascontiguousarray(P)
+        # The estimator's time update, linear in [w; z] too:
+        # xa[k+1|k] = Aa xa[k|k] + Ba (u(k-1) + du(k)) + Bva v(k), written into its prior.
+        self._prior = est.prior_buffer if est.stateful else None
+        if self._prior is not None:
+            Tx = np.zeros((nxa, nw + nz))
             Tx[:, qp.w_x] = est.Aa
             Tx[:, qp.w_u] = est.Ba
             Tx[:, nw:nw + nu] = est.Ba
             v0 = qp.w_v.start
             Tx[:, v0:v0 + self.nv] = est.Bva
-        self._P = np.ascontiguousarray(P)
-        self._pnu = pnu
-        self._u_prev = np.zeros(nu)
+            self._Tx = np.ascontiguousarray(Tx)
+        self._layout = _RecordLayout(self)
+        self._u_prev = self._s[o_u:]               # u(k-1) until the step writes u(k) here
         self._y_shape = (ny,)
         self._x_shape = (self.nx,)
+        self._r_shape = (ny,) if qp.w_r.stop - qp.w_r.start == ny else None
+        self._w_u = qp.w_u
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -176,36 +216,44 @@ class _Base:
         return -np.linalg.solve(qp.H[:nm, :nm], qp.Kall[:nm])[: qp.nu]
 
     # ------------------------------------------------------------------ inputs
-    def _load(self, y_meas, r_preview, v_preview, x_meas) -> tuple[np.ndarray, np.ndarray]:
-        """Check the run-time arrays and write w; returns (xa[k|k] (a view of w), innovation).
+    def _load(self, y_meas, r_preview, v_preview, x_meas) -> None:
+        """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], u(k-1),
+        r, v).
 
         Raises ValueError naming the array for a wrong shape, a non-finite entry or an
-        array the model has no use for; nothing is changed then.
+        array the model has no use for; the estimator's prior is not changed then. The
+        common case (float64 arrays of the right shape, no disturbance) costs a few type
+        and shape comparisons.
         """
-        y = y_meas if type(y_meas) is np.ndarray and y_meas.dtype == np.float64 else _as_float(y_meas, "y_meas")
-        if y.shape != self._y_shape:
-            raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
-                             f"got {y.shape}")
+        y = y_meas
+        if type(y) is not np.ndarray or y.dtype is not _F8 or y.shape != self._y_shape:
+            y = _as_float(y_meas, "y_meas")
+            if y.shape != self._y_shape:
+                raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
+                                 f"got {y.shape}")
         if x_meas is not None:
             if np.shape(x_meas) != self._x_shape:
                 raise ValueError(f"x_meas: expected shape {self._x_shape} (states {self.model.state_names}), "
                                  f"got {np.shape(x_meas)}")
             if self._full_state:
                 x_meas = _as_float(x_meas, "x_meas")
-        self._load_reference(r_preview)
-        self._load_disturbance(v_preview)
+        r = r_preview
+        if type(r) is np.ndarray and r.shape == self._r_shape and r.dtype is _F8:
+            self._wr[:] = r                            # r(k), held by the QP (the toolbox)
+        else:
+            self._load_reference(r_preview)
+        if v_preview is not None or self.nv:
+            self._load_disturbance(v_preview)
         w = self._w
-        xf = w[: self.nxa]
-        innovation = self.estimator.correct(y, x_meas, xf)
-        w[self.qp.w_u] = self._u_prev
-        # One finiteness test for everything w is made of (y, x_meas, r, v): a NaN or inf
-        # anywhere makes the sum non-finite. The estimator has not moved yet.
-        if not math.isfinite(w.sum()):
+        self.estimator.correct(y, x_meas, self._ew)   # [e; xa[k|k]] into s
+        w[self._w_u] = self._u_prev
+        # One finiteness test for everything e and w are made of (y, x_meas, r, v): a NaN or
+        # inf anywhere makes the sum non-finite. The estimator's prior has not moved yet.
+        if not math.isfinite(_dot(self._ones, self._ewz)):
             for name, a in (("y_meas", y), ("x_meas", x_meas), ("r_preview", self._wr), ("v_preview", self._wv)):
                 if a is not None and not np.isfinite(a).all():
                     raise ValueError(f"{name}: must be finite, got {np.asarray(a).tolist()}")
             raise ValueError("y_meas: the estimate is not finite")  # pragma: no cover
-        return xf, innovation
 
     def _load_reference(self, r_preview) -> None:
         ny, p = self.ny, self.p
@@ -241,28 +289,88 @@ class _Base:
         _fill(self._wv, v, self._vprev, p)
 
     # ------------------------------------------------------------------ plan and record
-    def _finish(self, eps: float, xf: np.ndarray, innovation: np.ndarray,
-                status: QPStatus, iters: int, t_solve: float, n_active: int, t0: float,
-                code: int = 0, polish: int = 0, kkt: float = 0.0) -> ControlStep:
-        """Apply u(k) = u(k-1) + dU[0] (dU in s's z slot), predict the plan and the
-        estimator's next prior."""
-        self._clip()
-        z, nu = self._z, self.nu
-        du = z[:nu].copy()
-        plan = self._P @ self._wz                  # [Y; U; xa[k+1|k]] = P [w; z]
-        pny, pu = self._pny, self._pny + self._pnu
-        y_pred = plan[:pny].reshape(self.p, self.ny)
-        u_pred = plan[pny:pu].reshape(self.p, nu)
-        u = u_pred[0].copy()
-        self.estimator.set_prior(plan[pu:])
-        self._u_prev[:] = u
-        nx = self.nx
-        return ControlStep(u, du, eps, status, iters, t_solve, y_pred, u_pred, xf[:nx].copy(),
-                           xf[nx:].copy(), innovation, not status.ok, n_active,
-                           time.perf_counter() - t0, code, polish, kkt)
+    def _finish(self, eps: float, status: QPStatus, iters: int, t_solve: float, n_active: int,
+                t0: float, code: int = 0, polish: int = 0, kkt: float = 0.0) -> ControlStep:
+        """Apply u(k) = u(k-1) + dU[0] (dU in s's z slot), write the estimator's next prior
+        and return the record (its plan is computed when first read)."""
+        self._apply()
+        if self._prior is not None:                    # xa[k+1|k] = Tx [w; z]
+            _dot(self._Tx, self._wz, out=self._prior)
+        rec = _new(_PlannedStep)
+        _set(rec, "_r", self._rec.copy())
+        _set(rec, "_l", self._layout)
+        _set(rec, "_plan", None)
+        _set(rec, "_m", (eps, status, iters, t_solve,
+                         not (status is _ST_SOLVED or status is _ST_UNC or status is _ST_FB),
+                         n_active, _perf() - t0, code, polish, kkt))
+        return rec
 
-    def _clip(self) -> None:
-        """Hook: MPC clips the first move in s's z slot to the hard bounds."""
+    def _apply(self) -> None:
+        """u(k) = u(k-1) + du(k) into s's u slot (MPC clips du(k) to the hard bounds first)."""
+        np.add(self._w[self._w_u], self._z[:self.nu], out=self._u_prev)
+
+
+class _RecordLayout:
+    """Where a step record's arrays sit in its copy r = [e; w; z; u] of the controller's
+    buffer, and the plan map P ([Y; U] = P [w; z])."""
+
+    __slots__ = ("e", "x", "d", "du", "u", "wz", "P", "pny", "p", "ny", "nu")
+
+    def __init__(self, c: "_Base") -> None:
+        ny, nx, nxa, nw, nz, nu = c.ny, c.nx, c.nxa, c.qp.nw, c.qp.nz, c.nu
+        self.e = slice(0, ny)
+        self.x = slice(ny, ny + nx)
+        self.d = slice(ny + nx, ny + nxa)
+        self.du = slice(ny + nw, ny + nw + nu)
+        self.u = slice(ny + nw + nz, ny + nw + nz + nu)
+        self.wz = slice(ny, ny + nw + nz)
+        self.P, self.pny, self.p, self.ny, self.nu = c._P, c._pny, c.p, ny, nu
+
+
+class _PlannedStep(ControlStep):
+    """The controllers' ControlStep: the same fields, its arrays read from one private copy
+    of the controller's buffer (views into it), the plan y_pred / u_pred computed on first
+    read (one mat-vec, then kept). Immutable like ControlStep; pickles as a ControlStep."""
+
+    __slots__ = ("_r", "_l", "_plan", "_m")
+
+    epsilon = property(lambda s: s._m[0])
+    status = property(lambda s: s._m[1])
+    iterations = property(lambda s: s._m[2])
+    solve_time_s = property(lambda s: s._m[3])
+    held = property(lambda s: s._m[4])
+    n_active = property(lambda s: s._m[5])
+    step_time_s = property(lambda s: s._m[6])
+    solver_status = property(lambda s: s._m[7])
+    polish_status = property(lambda s: s._m[8])
+    kkt_residual = property(lambda s: s._m[9])
+
+    u = property(lambda s: s._r[s._l.u])
+    du = property(lambda s: s._r[s._l.du])
+    x_est = property(lambda s: s._r[s._l.x])
+    d_est = property(lambda s: s._r[s._l.d])
+    innovation = property(lambda s: s._r[s._l.e])
+
+    def _planned(self) -> np.ndarray:
+        plan = self._plan
+        if plan is None:
+            L = self._l
+            plan = L.P @ self._r[L.wz]
+            _set(self, "_plan", plan)
+        return plan
+
+    @property
+    def y_pred(self) -> np.ndarray:
+        L = self._l
+        return self._planned()[:L.pny].reshape(L.p, L.ny)
+
+    @property
+    def u_pred(self) -> np.ndarray:
+        L = self._l
+        return self._planned()[L.pny:].reshape(L.p, L.nu)
+
+    def __reduce__(self):
+        return ControlStep, tuple(getattr(self, f.name) for f in dataclasses.fields(ControlStep))
 
 
 def _fill(buf: np.ndarray, rows: np.ndarray, preview: bool, p: int) -> None:
@@ -313,17 +421,37 @@ class MPC(_Base):
         qp = self.qp
         nglu = qp.nz + 2 * qp.nc
         self._K = np.ascontiguousarray(qp.K[:nglu])                 # K w = [g; l; u]
-        self._g_rows, self._l_rows, self._u_rows = qp.g_rows, qp.l_rows, qp.u_rows
+        self._glu = np.zeros(nglu)
+        self._g, self._l, self._u = self._glu[qp.g_rows], self._glu[qp.l_rows], self._glu[qp.u_rows]
+        # The unconstrained certificate (step 4, module docstring): with eps = 0 the moves'
+        # unconstrained minimiser dU0 = -Hm^-1 g_m; if it satisfies every row (the KKT
+        # check's primal map, mpc.kkt) it is the QP's optimum. Not for the "dense"
+        # reference, which always solves.
+        nm = qp.n_moves
+        Kg = qp.K[qp.g_rows]
+        self._certify = (name != "dense" and qp.has_slack and nm > 0 and not np.any(qp.H[:nm, nm:])
+                         and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
+        # (Certified only if the slack is decoupled from the moves and its linear cost is a
+        # constant >= 0: then eps = 0 minimises it too, with the dual -g_eps on eps >= 0;
+        # complementarity holds with zero duals elsewhere, and the stationarity residual
+        # Hm dU0 + g_m, zero up to rounding, is computed and reported as the KKT residual.)
+        self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
+        self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        self._gm = self._g[:nm]
+        self._r0 = np.zeros(nm)
+        self._nm = nm
         self._s_eps = qp.slack_scale
         self._nz = qp.nz
-        self._kkt = KKTCheck(qp.H, qp.A, qp.K[qp.g_rows], qp.K[qp.l_rows], qp.K[qp.u_rows])
+        self._kkt = KKTCheck(qp.H, qp.A, qp.K[qp.g_rows], qp.K[qp.l_rows], qp.K[qp.u_rows],
+                             gap=self.ny, tail=self.nu)
         self._slack_row = qp.nc - 1 if qp.has_slack else -1        # the eps >= 0 row
+        self._zm = self._z[:nm]
         # A representative linear term for OSQP's cost scaling: a unit reference error on
         # every output from rest.
         w_rep = np.zeros(qp.nw)
         w_rep[qp.w_one] = 1.0
         w_rep[qp.w_r] = 1.0
-        g_rep = (self._K @ w_rep)[self._g_rows]
+        g_rep = (self._K @ w_rep)[qp.g_rows]
         self._primary = make_backend(name, qp.H, qp.A, config, g_rep)
         # The exact solver that takes over when the primary falls short, then the other one.
         chain = {"osqp": ("daqp", "dense"), "daqp": ("dense",), "dense": ("daqp",)}[name]
@@ -333,7 +461,7 @@ class MPC(_Base):
         self._hard0 = (qp.du0_min_hard.copy(), qp.du0_max_hard.copy(),
                        qp.u0_min_hard.copy(), qp.u0_max_hard.copy())
         self._hard0_f = tuple(float(b[0]) for b in self._hard0) if self.nu == 1 else None
-        self._last = None
+        self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
 
     def _reset_solver(self) -> None:
@@ -348,21 +476,18 @@ class MPC(_Base):
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
         """One sample; see the class docstring. The returned arrays are not shared."""
-        t0 = time.perf_counter()
-        xf, innovation = self._load(y_meas, r_preview, v_preview, x_meas)
-        out = self._K @ self._w
-        g, l, u = out[self._g_rows], out[self._l_rows], out[self._u_rows]
-        self._last = (g, l, u)
-        status, iters, t_solve, kkt, n_active = self._solve(g, l, u)
-        if not status.ok:                              # infeasible: hold u(k-1)
+        t0 = _perf()
+        self._load(y_meas, r_preview, v_preview, x_meas)
+        _dot(self._K, self._w, out=self._glu)           # [g; l; u] = K w
+        self._stepped = True
+        status, iters, t_solve, kkt, n_active = self._solve(self._g, self._l, self._u)
+        if status is not _ST_SOLVED and not status.ok:  # infeasible: hold u(k-1)
             self._z[:] = 0.0
-            return self._finish(0.0, xf, innovation, status, iters, t_solve, 0, t0,
-                                self._code, self._polish, math.nan)
+            return self._finish(0.0, status, iters, t_solve, 0, t0, self._code, self._polish, math.nan)
         eps = self._s_eps * float(self._z[-1]) if self._slack_row >= 0 else 0.0
         if eps < 0.0:                                  # eps >= 0 holds to rounding
             eps = 0.0
-        return self._finish(eps, xf, innovation, status, iters, t_solve, n_active, t0,
-                            self._code, self._polish, kkt)
+        return self._finish(eps, status, iters, t_solve, n_active, t0, self._code, self._polish, kkt)
 
     def _verify(self, sol: QPSolution, g: np.ndarray) -> tuple[float, int]:
         """Load the answer into s's y and z slots; its KKT residual and its number of
@@ -379,13 +504,22 @@ class MPC(_Base):
                ) -> tuple[QPStatus, int, float, float, int]:
         """(status, iterations, solver time, KKT residual, active rows) of the answer now in
         s (see the module docstring, step 4); a status that is not ok means hold."""
+        if self._certify:
+            _dot(self._Nm, self._gm, out=self._zm)     # z = [dU0; 0]
+            self._z[-1] = 0.0
+            if self._kkt.primal(self._s) <= 0.0:       # dU0 feasible: the exact optimum
+                r = self._r0                           # stationarity Hm dU0 + g_m, computed
+                _dot(self._Hm, self._zm, out=r)
+                r += self._gm
+                self._code = self._polish = 0
+                return _ST_SOLVED, 0, 0.0, math.sqrt(_dot(r, r)) / (1.0 + math.sqrt(_dot(g, g))), 0
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
         iters, t_solve = sol.iterations, sol.solve_time_s
-        if sol.outcome is Outcome.SOLVED:
+        if sol.outcome is _SOLVED:
             kkt, n_active = self._verify(sol, g)
             if kkt <= self._primary.kkt_tol:
-                return QPStatus.SOLVED, iters, t_solve, kkt, n_active
+                return _ST_SOLVED, iters, t_solve, kkt, n_active
         elif sol.outcome is Outcome.INFEASIBLE and self._primary_exact:
             return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
         for fb in self._fallbacks:
@@ -402,31 +536,32 @@ class MPC(_Base):
                     return QPStatus.SOLVED_EXACT_FALLBACK, iters, t_solve, kkt, n_active
         return QPStatus.NUMERICAL, iters, t_solve, math.nan, 0
 
-    def _clip(self) -> None:
-        """The first move (s's z[:nu]) inside the hard du and u bounds: the plant never sees
-        a violation, not even the rounding-level one a verified answer may carry (<= KKT_TOL
-        scale)."""
+    def _apply(self) -> None:
+        """The first move (s's z[:nu]) inside the hard du and u bounds, then u(k) = u(k-1) +
+        du(k) into s's u slot: the plant never sees a violation, not even the rounding-level
+        one a verified answer may carry (<= KKT_TOL scale)."""
         z = self._z
         if self._hard0_f is not None:                  # nu = 1: plain floats
             dmin, dmax, umin, umax = self._hard0_f
             d = float(z[0])
-            up = float(self._u_prev[0])
+            up = float(self._w[self._w_u.start])
             c = min(max(up + min(max(d, dmin), dmax), umin), umax) - up
             if c != d:                                 # a rounding sliver
                 z[0] = c
+            self._s[-1] = up + c
             return
         dmin, dmax, umin, umax = self._hard0
-        up = self._u_prev
+        up = self._w[self._w_u]
         du = z[: self.nu]
         du[:] = np.minimum(np.maximum(up + np.minimum(np.maximum(du, dmin), dmax), umin), umax) - up
+        np.add(up, du, out=self._u_prev)
 
     def last_qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(H, g, l, u) of the last QP (constraint matrix ``self.qp.A``; "none" = +-1e30),
         copies, for verification."""
-        if self._last is None:
+        if not self._stepped:
             raise RuntimeError("last_qp: no step taken yet")
-        g, l, u = self._last
-        return self.qp.H, g.copy(), l.copy(), u.copy()
+        return self.qp.H, self._g.copy(), self._l.copy(), self._u.copy()
 
 
 class AnalyticMPC(_Base):
@@ -448,6 +583,7 @@ class AnalyticMPC(_Base):
         gain.setflags(write=False)
         self.gain = gain                                             # (nu, nw): eq. 10
         self._K = np.ascontiguousarray(Kmoves)
+        self._zm = self._z[:nm]
 
     @property
     def gain_x(self) -> np.ndarray:
@@ -472,7 +608,7 @@ class AnalyticMPC(_Base):
     def step(self, y_meas: np.ndarray, r_preview: np.ndarray,
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
-        t0 = time.perf_counter()
-        xf, innovation = self._load(y_meas, r_preview, v_preview, x_meas)
-        np.dot(self._K, self._w, out=self._z[: self._nm])
-        return self._finish(0.0, xf, innovation, QPStatus.UNCONSTRAINED, 0, 0.0, 0, t0)
+        t0 = _perf()
+        self._load(y_meas, r_preview, v_preview, x_meas)
+        _dot(self._K, self._w, out=self._zm)
+        return self._finish(0.0, QPStatus.UNCONSTRAINED, 0, 0.0, 0, t0)

@@ -45,6 +45,8 @@ from .model import LinearModel
 if TYPE_CHECKING:
     from .config import MPCConfig
 
+_dot = np.dot
+
 __all__ = ["KalmanEstimator", "FullStateEstimator", "augment_output_disturbances"]
 
 
@@ -154,7 +156,17 @@ class KalmanEstimator:
         self.M = np.linalg.solve(S, self.Ca @ P).T          # (nxa, ny)
         self.L = self.Aa @ self.M                             # predictor-form gain
         self._pinvC = np.linalg.pinv(model.C)
-        self._prior = np.zeros(self.nxa)
+        # The measurement update as one map on [prior; y]:
+        #   [e; xa[k|k]] = [[-Ca, I], [I - M Ca, M]] [xa[k|k-1]; y(k)]
+        nxa = self.nxa
+        Mc = np.zeros((ny + nxa, nxa + ny))
+        Mc[:ny, :nxa] = -self.Ca
+        Mc[:ny, nxa:] = np.eye(ny)
+        Mc[ny:, :nxa] = np.eye(nxa) - self.M @ self.Ca
+        Mc[ny:, nxa:] = self.M
+        self._Mc = np.ascontiguousarray(Mc)
+        self._py = np.zeros(nxa + ny)          # [prior; y]
+        self._prior = self._py[:nxa]           # a view: the time update writes here
         self._init_pending = False
 
     @classmethod
@@ -186,21 +198,24 @@ class KalmanEstimator:
     #: the estimate carries state between samples (the controller must call set_prior)
     stateful = True
 
-    def correct(self, y: np.ndarray, x_meas: np.ndarray | None, out: np.ndarray) -> np.ndarray:
-        """Measurement update xa[k|k] = xa[k|k-1] + M (y - Ca xa[k|k-1]) with y (ny,),
-        written into ``out`` (nxa,); returns the innovation (ny,), fresh.
+    def correct(self, y: np.ndarray, x_meas: np.ndarray | None, out: np.ndarray) -> None:
+        """Measurement update with y (ny,): writes [e; xa[k|k]] into ``out`` (ny + nxa,), the
+        innovation e = y - Ca xa[k|k-1] and xa[k|k] = xa[k|k-1] + M e, in one mat-vec.
 
         ``x_meas`` is not used (the interface is shared with FullStateEstimator). The prior
-        is left unchanged until :meth:`set_prior`.
+        is left unchanged until the time update (:meth:`set_prior` or ``prior_buffer``).
         """
-        prior = self._prior
         if self._init_pending and np.isfinite(y).all():
             self._init_pending = False
-            prior[: self.nx] = self._pinvC @ y
-        e = y - self.Ca @ prior
-        np.dot(self.M, e, out=out)
-        out += prior
-        return e
+            self._prior[: self.nx] = self._pinvC @ y
+        self._py[self.nxa:] = y
+        _dot(self._Mc, self._py, out=out)
+
+    @property
+    def prior_buffer(self) -> np.ndarray:
+        """(nxa,) the prior xa[k+1|k] itself (not a copy): the controller writes its time
+        update here (mpc.controller)."""
+        return self._prior
 
     def set_prior(self, x: np.ndarray) -> None:
         """The time update's result xa[k+1|k] = Aa xa[k|k] + Ba u(k) + Bva v(k) (nxa,)."""
@@ -229,13 +244,17 @@ class FullStateEstimator:
 
     stateful = False
 
-    def correct(self, y: np.ndarray, x_meas: np.ndarray | None, out: np.ndarray) -> np.ndarray:
-        """x_meas (nx,) written into ``out``; returns the innovation y - C x_meas (ny,).
-        x_meas is required."""
+    def correct(self, y: np.ndarray, x_meas: np.ndarray | None, out: np.ndarray) -> None:
+        """Writes [e; x_meas] into ``out`` (ny + nx,), e = y - C x_meas the innovation.
+        x_meas (nx,) is required."""
         if x_meas is None:
             raise ValueError("x_meas: required with estimator = 'full_state'")
-        out[:] = x_meas
-        return y - self._C @ out
+        ny = self._C.shape[0]
+        out[ny:] = x_meas
+        out[:ny] = y - self._C @ out[ny:]
+
+    #: no prior to update (the controller skips its time update)
+    prior_buffer = None
 
     def set_prior(self, x: np.ndarray) -> None:  # stateless
         return None

@@ -47,6 +47,7 @@ import numpy as np
 __all__ = ["KKTCheck"]
 
 _max = np.maximum.reduce      # max of a 1-D array without ndarray.max's Python wrapper
+_dot = np.dot
 
 
 class KKTCheck:
@@ -55,27 +56,47 @@ class KKTCheck:
     Args:
         H: (n, n) Hessian. A: (nc, n) constraint matrix.
         Kg, Kl, Ku: (n, nw), (nc, nw), (nc, nw) maps from w to g, l and u.
+        gap, tail: entries of the caller's buffer between y and w, and after z, that the
+            check ignores (zero columns; the controller keeps its innovation and applied
+            input there), default 0.
 
-    The caller keeps s = [y (nc); w (nw); z (n)] in one buffer (``layout`` gives the slices).
+    The caller keeps s = [y (nc); (gap); w (nw); z (n); (tail)] in one buffer (``layout``
+    gives the y, w and z slices).
     """
 
     def __init__(self, H: np.ndarray, A: np.ndarray, Kg: np.ndarray, Kl: np.ndarray,
-                 Ku: np.ndarray) -> None:
+                 Ku: np.ndarray, gap: int = 0, tail: int = 0) -> None:
         n, nc, nw = H.shape[0], A.shape[0], Kg.shape[1]
-        self._Ms = np.ascontiguousarray(np.hstack([A.T, Kg, H]))            # (n, nc + nw + n)
-        self._Mp = np.ascontiguousarray(np.block([[-Ku, A], [Kl, -A]]))     # (2 nc, nw + n)
+        Ms = np.zeros((n, nc + gap + nw + n + tail))
+        Ms[:, :nc] = A.T
+        Ms[:, nc + gap:nc + gap + nw] = Kg
+        Ms[:, nc + gap + nw:nc + gap + nw + n] = H
+        Mp = np.zeros((2 * nc, gap + nw + n + tail))
+        Mp[:, gap:gap + nw + n] = np.block([[-Ku, A], [Kl, -A]])
+        self._Ms = np.ascontiguousarray(Ms)                 # s      -> H z + g + A' y
+        self._Mp = np.ascontiguousarray(Mp)                 # s[nc:] -> [A z - u; l - A z]
+        self._r = np.empty(n)
+        self._v = np.empty(2 * nc)
         self._n, self._nc = n, nc
-        self.layout = (slice(0, nc), slice(nc, nc + nw), slice(nc + nw, nc + nw + n))
+        w0 = nc + gap
+        self.layout = (slice(0, nc), slice(w0, w0 + nw), slice(w0 + nw, w0 + nw + n))
+
+    def primal(self, s: np.ndarray) -> float:
+        """The largest primal violation max(A z - u, l - A z) (<= 0 when z is feasible)."""
+        _dot(self._Mp, s[self._nc:], out=self._v)
+        return float(_max(self._v))
 
     def residual(self, s: np.ndarray, g: np.ndarray) -> tuple[float, np.ndarray]:
         """(max(r_stat, r_prim, r_comp), indices of the rows with a nonzero dual) for the
-        stacked s = [y; w; z]; ``g`` (n,) is the QP's linear term (for the cost scale)."""
-        n, nc = self._n, self._nc
-        r = self._Ms @ s                          # H z + g + A' y
-        v = self._Mp @ s[nc:]                     # [A z - u; l - A z], <= 0 when feasible
-        c = 1.0 + math.sqrt(g @ g)
-        stat = math.sqrt(r @ r) / c
-        prim = _max(v)
+        stacked s (see the class docstring); ``g`` (n,) is the QP's linear term (for the
+        cost scale). Two mat-vecs into preallocated buffers, the rest on the active rows."""
+        nc = self._nc
+        r, v = self._r, self._v
+        _dot(self._Ms, s, out=r)                  # H z + g + A' y
+        _dot(self._Mp, s[nc:], out=v)             # [A z - u; l - A z], <= 0 when feasible
+        c = 1.0 + math.sqrt(_dot(g, g))
+        stat = math.sqrt(_dot(r, r)) / c
+        prim = float(_max(v))
         y = s[:nc]
         active = y.nonzero()[0]
         comp = 0.0
@@ -83,4 +104,4 @@ class KKTCheck:
             yi = float(y[i])
             comp += -yi * float(v[i]) if yi > 0.0 else yi * float(v[nc + i])
         res_max = max(stat, prim, abs(comp) / c)
-        return (float(res_max) if res_max == res_max else math.nan), active
+        return (res_max if res_max == res_max else math.nan), active

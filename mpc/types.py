@@ -51,6 +51,10 @@ class QPStatus(enum.Enum):
 class ControlStep:
     """What a controller did at one sample (see ARCHITECTURE.md). Arrays are private copies.
 
+    The MPC controllers return a subclass with the same fields whose arrays are views of one
+    private buffer per step, its plan computed on first read (mpc.controller); it compares,
+    prints and pickles as a ControlStep.
+
     Attributes:
         u: (nu,) input to apply now, rad (stern-plane angle delta).
         du: (nu,) u - u_prev, rad per sample.
@@ -69,7 +73,8 @@ class ControlStep:
         n_active: number of constraint rows at their bound (excluding eps >= 0).
         step_time_s: wall time of the whole step() call, s (Python + solver).
         solver_status: the primary backend's own raw code (OSQP ``status_val``, DAQP
-            exitflag; 1 = solved for both; 0 for the analytic law).
+            exitflag; 1 = solved for both; 0 for the analytic law and for a step answered
+            by the unconstrained certificate, mpc.controller step 4a, with no solver call).
         polish_status: OSQP's ``status_polish`` (1 polished, 0 not run, -1 failed); 0 for
             the other backends.
         kkt_residual: the KKT residual of the answer used (see mpc.kkt), or NaN for a hold.

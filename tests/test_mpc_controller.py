@@ -477,3 +477,80 @@ def test_reference_is_held_at_r_k_without_preview_and_looked_ahead_with_it() -> 
             assert moving[0] < k_step                        # look-ahead: moves early
         else:
             assert moving[0] == first_move                   # r(k) held: at the step, not before
+
+
+# ---------------------------------------------------------------------------- lean step
+def _direct_plan(ctrl: MPC, st) -> tuple[np.ndarray, np.ndarray]:
+    """y_pred written out here from the model (x(k+1) = Aa x + Ba u, y = Ca x) from the
+    step's own estimate and its planned inputs, which move only at the block starts."""
+    est = ctrl.estimator
+    starts = np.concatenate([[0], np.cumsum(ctrl.config.blocks)[:-1]]).astype(int)
+    U = st.u_pred
+    moves = np.diff(np.vstack([st.u - st.du, U]), axis=0)
+    assert np.allclose(np.delete(moves, starts, axis=0), 0.0, atol=1e-15)
+    x, Y = np.concatenate([st.x_est, st.d_est]), []
+    for i in range(ctrl.p):
+        x = est.Aa @ x + est.Ba @ U[i]
+        Y.append(est.Ca @ x)
+    return np.array(Y), U
+
+
+@pytest.mark.parametrize("cfg", [CFGS["constrained"], AGGRESSIVE], ids=["controller.toml", "aggressive"])
+def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answer(cfg) -> None:
+    """Step 4a: where the unconstrained minimiser is feasible the step answers without a
+    solver call (iterations 0, code 0) and its first move equals DAQP's and the dense
+    reference's on the same QP to 1e-12; elsewhere DAQP runs. Both kinds occur in a 30 m
+    step, and the plan each record computes lazily equals the model's own prediction."""
+    from mpc.backends import make_backend
+
+    ctrl = MPC(MODEL, cfg)
+    ref = depth_step_reference(2, 0.0, 0.0, 30.0)
+    res = simulate_linear(ctrl, 40.0, ref)
+    kinds = {"certificate": 0, "solver": 0}
+    daqp_ref = make_backend("daqp", ctrl.qp.H, ctrl.qp.A, cfg)
+    replay = MPC(MODEL, cfg)
+    replay.reset(x0=res.x[0])
+    for k, st in enumerate(res.steps):
+        st2 = replay.step(res.y[k], res.r[k])
+        _, g, l, u = replay.last_qp()
+        certified = st2.iterations == 0 and st2.solver_status == 0
+        kinds["certificate" if certified else "solver"] += 1
+        assert st2.status is QPStatus.SOLVED and st2.kkt_residual <= mpc.KKT_TOL
+        if certified:
+            assert st2.n_active == 0 and st2.epsilon == 0.0
+            daqp_ref.reset()
+            x = daqp_ref.solve(g, l, u).x
+            d = solve_qp_dense(ctrl.qp.H, g, ctrl.qp.A, l, u).x
+            assert abs(st2.du[0] - x[0]) <= 1e-12 and abs(st2.du[0] - d[0]) <= 1e-12
+        if k % 25 == 0:
+            Y, U = _direct_plan(replay, st2)
+            assert np.allclose(st2.y_pred, Y, atol=1e-9) and np.array_equal(st2.u_pred, U)
+    assert kinds["certificate"] > 20 and kinds["solver"] > 20, kinds
+
+
+def test_a_step_record_is_immutable_pickles_and_keeps_its_values() -> None:
+    """The lean record: fields read back as ControlStep's, a later step does not change an
+    earlier record, assignment is refused, and it pickles to an equal ControlStep."""
+    import dataclasses
+    import pickle
+
+    from mpc import ControlStep
+
+    ctrl = MPC(MODEL, CFGS["constrained"])
+    y, r = np.array([0.0, 0.0]), np.array([30.0, 0.0])
+    st = ctrl.step(y, r)
+    snap = {f.name: np.array(getattr(st, f.name), copy=True) if isinstance(getattr(st, f.name), np.ndarray)
+            else getattr(st, f.name) for f in dataclasses.fields(ControlStep)}
+    for _ in range(5):
+        ctrl.step(y + 0.1, r)
+    for name, v in snap.items():
+        got = getattr(st, name)
+        assert (np.array_equal(got, v) if isinstance(v, np.ndarray) else got == v), name
+    assert isinstance(st, ControlStep) and st.u.shape == (1,) and st.y_pred.shape == (ctrl.p, 2)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        st.epsilon = 1.0
+    back = pickle.loads(pickle.dumps(st))
+    assert type(back) is ControlStep
+    for name, v in snap.items():
+        got = getattr(back, name)
+        assert (np.array_equal(got, v) if isinstance(v, np.ndarray) else got == v), name

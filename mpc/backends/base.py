@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -19,9 +18,8 @@ class Outcome(enum.Enum):
     FAILED = "failed"          # anything else: iteration/time limit, not polished, numerics
 
 
-@dataclass(frozen=True, slots=True)
-class QPSolution:
-    """One solve.
+class QPSolution(NamedTuple):
+    """One solve (an immutable tuple: cheap to build on every controller step).
 
     Attributes:
         x: (n,) primal answer (meaningless unless outcome is SOLVED).

@@ -29,6 +29,7 @@ _INFEASIBLE = -1
 # per sample, output units, scaled slack); DAQP's default is 1e-6.
 _PRIMAL_TOL = 1e-10
 _DUAL_TOL = 1e-12
+_SOLVED, _INFEASIBLE_OUT, _FAILED = Outcome.SOLVED, Outcome.INFEASIBLE, Outcome.FAILED
 
 
 class DAQPBackend:
@@ -64,15 +65,10 @@ class DAQPBackend:
             self._setup(g, l, u)
             m = self._model
         else:
-            m.update(f=g, bupper=u, blower=l)
+            m.update(f=g, bupper=u, blower=l)     # the vectors only; the LDP form is refreshed
         x, _, flag, info = m.solve()
         if flag == _OPTIMAL:
-            outcome = Outcome.SOLVED
-        elif flag == _INFEASIBLE:
-            outcome = Outcome.INFEASIBLE
-        else:
-            outcome = Outcome.FAILED
-        if outcome is not Outcome.SOLVED:
-            self._model = None          # never warm-start from a failed solve's active set
-        return QPSolution(x, info["lam"], outcome, int(flag), int(info["iterations"]),
-                          float(info["solve_time"]))
+            return QPSolution(x, info["lam"], _SOLVED, 1, info["iterations"], info["solve_time"])
+        self._model = None                  # never warm-start from a failed solve's active set
+        return QPSolution(x, info["lam"], _INFEASIBLE_OUT if flag == _INFEASIBLE else _FAILED,
+                          int(flag), int(info["iterations"]), float(info["solve_time"]))
