@@ -71,7 +71,7 @@ def mismatch(A, B, A_ref, B_ref, floor: float = 0.1) -> dict:
     """
     import numpy as np
 
-    from auvsim.calibration import FEATURE_NAMES, calibration_features, frequency_responses, symlog
+    from auvsim.plant.calibration import FEATURE_NAMES, calibration_features, frequency_responses, symlog
 
     f, fr = calibration_features(A, B), calibration_features(A_ref, B_ref)
     s = floor * np.abs(fr)
@@ -142,7 +142,7 @@ def _plot_fit(cal, alternative, default_feats, target, path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from auvsim.calibration import FEATURE_NAMES
+    from auvsim.plant.calibration import FEATURE_NAMES
 
     x = np.arange(len(FEATURE_NAMES))
     fig, ax = plt.subplots(figsize=(10, 4.5))
@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     import numpy as np
 
-    from auvsim.calibration import (
+    from auvsim.plant.calibration import (
         CALIBRATION_FIXED,
         CALIBRATION_PARAMETERS,
         FEATURE_NAMES,

@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     # of z/delta and theta/delta (B[theta] = B[z] = 0); they are exact zeros, not noise.
     warnings.filterwarnings("ignore", category=_signal.BadCoefficients)
 
-    from auvsim.calibration import geometry_from_model
+    from auvsim.plant.calibration import geometry_from_model
     from auvsim.linearize import entry_table, linearize_vehicle, scale_eq13_to_speed, summarize
     from auvsim.provenance import write_provenance
     from auvsim.vehicle import Vehicle

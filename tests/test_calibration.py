@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from auvsim import frames  # noqa: E402
-from auvsim.calibration import (  # noqa: E402
+from auvsim.plant.calibration import (  # noqa: E402
     AUVDesign,
     FitParameter,
     FluidEllipsoid,
@@ -136,7 +136,7 @@ def _analytic_vs_mujoco(scene=None) -> float:
     e_mj, e_an = entries_of(lin.A, lin.B), entries_of(A, B)
     row_scale = np.array([np.abs(lin.A[i]).max() if mat == "A" else np.abs(lin.B).max()
                           for _, mat, i, _ in
-                          __import__("auvsim.calibration", fromlist=["ENTRY_NAMES"]).ENTRY_NAMES])
+                          __import__("auvsim.plant.calibration", fromlist=["ENTRY_NAMES"]).ENTRY_NAMES])
     return float(np.max(np.abs(e_an - e_mj) / np.maximum(np.abs(e_mj), 1e-3 * row_scale)))
 
 
@@ -215,7 +215,7 @@ def test_calibrate_round_trip_through_the_full_objective() -> None:
     (A, B). (The 10 parameters are not all identifiable from one linear model - e.g. length
     trades against fineness and the plane's size - so the check is on the model, which is
     what the calibration promises; the parameter round trip is the 4-parameter test above.)"""
-    from auvsim.calibration import CALIBRATION_PARAMETERS, calibrate, design_from_values
+    from auvsim.plant.calibration import CALIBRATION_PARAMETERS, calibrate, design_from_values
 
     truth = {"length_m": 2.8, "fineness": 8.0, "k_pitch_over_length": 0.22, "bg_over_diameter": 0.05,
              "plane_chord_over_diameter": 0.4, "plane_span_over_diameter": 0.5, "plane_station": -0.88,

@@ -1159,7 +1159,7 @@ def write_design_scene(design: AUVDesign, out_dir, models_dir=None, **mjcf_kwarg
     """
     from pathlib import Path
 
-    src = Path(models_dir) if models_dir is not None else Path(__file__).resolve().parents[1] / "models" / "auv_ellipsoid"
+    src = Path(models_dir) if models_dir is not None else Path(__file__).resolve().parents[3] / "models" / "auv_ellipsoid"
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "auv.xml").write_text(apply_design_to_mjcf((src / "auv.xml").read_text(), design, **mjcf_kwargs))
