@@ -11,7 +11,7 @@ differences, poles, zeros, steady-state gains, the linearisation cross-checks),
 Models compared: eq. 13 as printed (U = 5 m/s; at another ``--speed`` also eq. 13 carried to
 that speed through eq. 5's structure), the vehicle's linearisation (continuous Jacobian of
 MuJoCo's dynamics, plane angle as input, see ``auvsim.linearize``), and the closed-form
-model of ``auvsim.calibration`` for the same compiled vehicle (a consistency check; ellipsoid
+model of ``auvsim.plant.calibration`` for the same compiled vehicle (a consistency check; ellipsoid
 fluid model only).
 """
 
@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     A13, B13 = np.array(PAPER_A), np.array(PAPER_B).reshape(4, 1)
     models = {"eq. 13": (A13, B13), "MuJoCo": (lin.A, lin.B)}
     ellipsoid = vehicle.hydro_kind is HydroModelKind.ELLIPSOID
-    if ellipsoid:  # the closed form of auvsim.calibration is that of MuJoCo's ellipsoid model
+    if ellipsoid:  # the closed form of auvsim.plant.calibration is that of MuJoCo's ellipsoid model
         A_an, B_an = geometry_from_model(vehicle.model).state_space(args.speed, pitch_rad=lin.trim.pitch_rad)
         models["analytic"] = (A_an, B_an)
     if abs(args.speed - 5.0) > 1e-9:
@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     L.append("## Cross-checks of the linearisation")
     L.append("")
     if an_err is not None:
-        L.append(f"- Closed-form model (auvsim.calibration) vs MuJoCo: max |difference| / max |entry| = "
+        L.append(f"- Closed-form model (auvsim.plant.calibration) vs MuJoCo: max |difference| / max |entry| = "
                  f"{an_err:.2e}.")
     for label, r in check.items():
         if "error" in r:

@@ -1,4 +1,4 @@
-"""The analytic longitudinal model (auvsim.calibration) against MuJoCo, and the fit machinery.
+"""The analytic longitudinal model (auvsim.plant.calibration) against MuJoCo, and the fit machinery.
 
 References: MuJoCo's own fluid forces (qfrc_fluid) and virtual masses (geom_fluid), the
 vehicle's mjd/finite-difference linearisation, and known parameters recovered from a
@@ -17,6 +17,7 @@ import pytest  # noqa: E402
 
 from auvsim import frames  # noqa: E402
 from auvsim.plant.calibration import (  # noqa: E402
+    ENTRY_NAMES,
     AUVDesign,
     FitParameter,
     FluidEllipsoid,
@@ -136,7 +137,7 @@ def _analytic_vs_mujoco(scene=None) -> float:
     e_mj, e_an = entries_of(lin.A, lin.B), entries_of(A, B)
     row_scale = np.array([np.abs(lin.A[i]).max() if mat == "A" else np.abs(lin.B).max()
                           for _, mat, i, _ in
-                          __import__("auvsim.plant.calibration", fromlist=["ENTRY_NAMES"]).ENTRY_NAMES])
+                          ENTRY_NAMES])
     return float(np.max(np.abs(e_an - e_mj) / np.maximum(np.abs(e_mj), 1e-3 * row_scale)))
 
 

@@ -1,0 +1,1 @@
+"""Configuration: scenarios and the experiment scripts' TOML files, one validation engine."""

@@ -1,0 +1,1 @@
+"""Results: recordings, figures, metrics, run folders and reports."""

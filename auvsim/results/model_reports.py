@@ -1,0 +1,231 @@
+"""Reports and figures of the model studies: the calibration against eq. 13
+(``experiments/calibrate_vehicle.py``) and the linearisation comparison
+(``experiments/compare_linearization.py``).
+
+The numbers come from :mod:`auvsim.plant.calibration.study` and
+:mod:`auvsim.plant.linearization_study`; this module only lays them out: ``report.md``,
+the JSON records and the PNG figures (matplotlib on the Agg backend, no display needed).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy import signal  # noqa: E402
+
+from auvsim.plant.calibration.eq13_fit import CALIBRATION_FIXED, CALIBRATION_PARAMETERS  # noqa: E402
+from auvsim.plant.calibration.features import FEATURE_NAMES, mismatch  # noqa: E402
+from auvsim.plant.calibration.study import CalibrationStudy, calibration_record, poles  # noqa: E402
+
+__all__ = ["bode_figure", "calibration_report", "fit_figure", "offnominal_figure", "step_figure",
+           "write_calibration_study"]
+
+
+# ------------------------------------------------------------------ calibration against eq. 13
+def fit_figure(cal, alternative, default_feats, target, path: Path) -> None:
+    """Bars of log10 |model / eq. 13| per feature; hatched bars: the sign is wrong.
+
+    Args:
+        cal: the calibration (default objective); alternative: the equal-weight one.
+        default_feats: (11,) the baseline vehicle's features; target: (11,) eq. 13's.
+        path: the PNG to write.
+    """
+    x = np.arange(len(FEATURE_NAMES))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    wdt = 0.27
+    series = (("REMUS-100 baseline (models/auv.xml before calibration)", default_feats),
+              ("fit without frequency response (equal entry weights)", alternative.fit.entries_fit),
+              ("calibrated (default objective)", cal.fit.entries_fit))
+    for k, (lab, f) in enumerate(series):
+        ratio = np.asarray(f) / target
+        bars = ax.bar(x + (k - 1) * wdt, np.log10(np.abs(ratio)), wdt, label=lab)
+        for bar, r in zip(bars, ratio):
+            if r < 0:
+                bar.set_hatch("//")
+                bar.set_edgecolor("k")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, FEATURE_NAMES, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("log10 |model / eq. 13|")
+    ax.set_title("per-feature mismatch at U = 5 m/s (0 = eq. 13; hatched: wrong sign)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def offnominal_figure(off: dict, path: Path) -> None:
+    """Top: RMS log-ratio over the 11 features; bottom: RMS ln gain ratio of theta/delta and
+    z/delta over 0.2-5 rad/s (what the eq. 13 controller sees)."""
+    fig, axs = plt.subplots(2, 3, figsize=(12, 6.5), sharey="row", sharex="col")
+    sweeps = (("speed", "speed_mps", "speed (m/s)", 1.0),
+              ("pitch", "pitch_deg", "pitch offset (deg), U = 5 m/s", 1.0),
+              ("buoyancy", "net_buoyancy_over_weight", "net buoyancy (% of weight), U = 5 m/s", 100.0))
+    for col, (key, xk, xlabel, xs) in enumerate(sweeps):
+        rows = [r for r in off[key] if "vs_eq13" in r]
+        x = [xs * r[xk] for r in rows]
+        for row, metric in enumerate(("rms", "io_rms_gain")):
+            ax = axs[row, col]
+            ax.plot(x, [r["vs_eq13"][metric] for r in rows], "o-", label="vs eq. 13 (U = 5)")
+            if key == "speed":
+                ax.plot(x, [r["vs_eq13_at_U"][metric] for r in rows], "s--",
+                        label="vs eq. 13 carried to U (eq. 5)")
+            ax.grid(alpha=0.3)
+        axs[1, col].set_xlabel(xlabel)
+    axs[0, 0].set_ylabel("features: RMS log-ratio")
+    axs[1, 0].set_ylabel("theta/delta, z/delta: RMS ln gain ratio")
+    axs[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def calibration_report(s: CalibrationStudy) -> str:
+    """``report.md`` of the calibration study: parameters, residuals, alternatives, fixed
+    lengths, what eq. 13 demands, the off-nominal table."""
+    cfg, cal, cal0, lin = s.config, s.cal, s.equal_weight, s.lin
+    SPEED, target, feats_mj, default_feats = cfg.speed_mps, s.target, s.features_mujoco, s.baseline_features
+    sizing, need, have, off, A13 = s.sizing, s.need, s.have, s.offnominal, s.target_A
+    alternatives, by_length, an_err = s.alternatives, s.by_length, s.analytic_vs_mujoco
+    mujoco_vs_eq13 = mismatch(lin.A, lin.B, s.target_A, s.target_B)["rms"]
+    baseline_vs_eq13 = mismatch(s.baseline_A, s.baseline_B, s.target_A, s.target_B)["rms"]
+    L = ["# Calibration of the vehicle against eq. 13", ""]
+    L.append(f"Fit at U = {SPEED} m/s (closed-form linearisation, then confirmed in MuJoCo): bounded "
+             f"least squares over the physical parameters below of (i) log-ratios (symlog, floor 10 %) of "
+             f"the 8 physical entries of (A, B), each weighted by its dynamical share of its row in "
+             f"eq. 13's own pulse response (weights^2 = " + ", ".join(f"{w * w:.3f}" for w in cal.weights[:8]) +
+             f"), (ii) log-ratios of the 3 characteristic-polynomial coefficients (the poles; total "
+             f"weight {cal.pole_weight:g}), (iii) complex log-ratios of theta/delta and z/delta at "
+             f"0.2, 0.5, 1, 2, 5 rad/s (total weight {cal.io_weight:g}); {cal.fit.starts} starts "
+             f"(seed {cfg.seed}). Alternatives with other weights are listed below.")
+    L.append("")
+    L.append("## Parameters")
+    L.append("")
+    L.append("| parameter | lower | upper | fit | at bound | equal-weight fit | why these bounds |")
+    L.append("|---|---|---|---|---|---|---|")
+    for p in CALIBRATION_PARAMETERS:
+        L.append(f"| {p.name} ({p.unit}) | {p.lower:g} | {p.upper:g} | {cal.fit.values[p.name]:.4g} | "
+                 f"{cal.fit.at_bound[p.name] or '-'} | {cal0.fit.values[p.name]:.4g} | {p.why} |")
+    for k, (v, w) in CALIBRATION_FIXED.items():
+        L.append(f"| {k} (fixed) | | | {v:g} | | | {w} |")
+    d = cal.design
+    L.append("")
+    L.append(f"Design: L = {d.length_m:.3f} m, D = {d.diameter_m:.3f} m, mass {1025 * d.volume_m3():.1f} kg, "
+             f"BG = {d.bg_m * 1000:.1f} mm, plane halves {2 * d.plane_semichord_m:.3f} m chord x "
+             f"{d.plane_semispan_m:.3f} m semi-span (total area {2 * np.pi * d.plane_semichord_m * d.plane_semispan_m:.4f} m^2) "
+             f"at x = {d.hinge_x_m:.3f} m; thruster range 0-{round(sizing['thrust_max_N'], -1):g} N, "
+             f"servo x{sizing['servo_scale']:.3g} (kp, kv, armature).")
+    L.append("")
+    L.append("## Residual per feature (U = 5 m/s)")
+    L.append("")
+    L.append("| feature | eq. 13 | fit (analytic) | MuJoCo (calibrated) | ratio MuJoCo / eq. 13 | "
+             "log-ratio residual | equal-weight fit | REMUS baseline |")
+    L.append("|---|---|---|---|---|---|---|---|")
+    for k, n in enumerate(FEATURE_NAMES):
+        L.append(f"| {n} | {target[k]:.4g} | {cal.fit.entries_fit[k]:.4g} | {feats_mj[k]:.4g} | "
+                 f"{feats_mj[k] / target[k]:.3g} | {cal.fit.residuals[k]:+.3f} | "
+                 f"{cal0.fit.entries_fit[k]:.4g} | {default_feats[k]:.4g} |")
+    L.append("")
+    L.append(f"Cost 0.5 sum r^2: default fit {cal.fit.cost:.3f}, equal-weight fit {cal0.fit.cost:.3f} "
+             f"(its own measure), RMS log-ratio mismatch of the calibrated MuJoCo vehicle "
+             f"{mujoco_vs_eq13:.3f} vs {baseline_vs_eq13:.3f} for the "
+             f"REMUS-100 baseline.")
+    L.append("")
+    L.append("Poles (1/s): eq. 13 " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(A13)) +
+             "; calibrated MuJoCo " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(lin.A)) +
+             "; equal-weight fit " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(cal0.A)) + ".")
+    L.append("")
+    L.append(f"Closed form vs MuJoCo linearisation of the written model: max relative difference {an_err:.2e}. "
+             f"Trim: plane {lin.trim.delta_rad:.3g} rad, pitch {lin.trim.pitch_rad:.3g} rad, thrust "
+             f"{lin.trim.thrust_N:.4g} N.")
+    L.append("")
+    L.append("Frequency response of the fit against eq. 13 (ln of the gain ratio / phase difference in deg) at "
+             "0.2, 0.5, 1, 2, 5 rad/s: theta/delta " +
+             ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[0].real, cal.io_log_ratio[0].imag)) +
+             "; z/delta " + ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag)) + ".")
+    L.append("")
+    L.append("## Other weightings")
+    L.append("")
+    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio | theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
+    L.append("|---|---|---|---|---|---|---|")
+    for name, c in {**alternatives, "default (this calibration)": cal}.items():
+        L.append(f"| {name} | {c.design.length_m:.3g} | {c.design.diameter_m:.3g} | "
+                 f"{2 * c.design.plane_semispan_m / c.design.diameter_m:.2g} | "
+                 f"{c.fit.entries_fit[7] / target[7]:.3g} | " +
+                 ", ".join(f"{g:+.2f}" for g in c.io_log_ratio[0].real) + " | " +
+                 ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(c.A)) + " |")
+    L.append("")
+    L.append("## Best fit at fixed length")
+    L.append("")
+    L.append("| L (m) | cost | parameters at a bound | poles |")
+    L.append("|---|---|---|---|")
+    for r in by_length:
+        ab = ", ".join(f"{k} ({v})" for k, v in r["at_bound"].items() if v) or "-"
+        L.append(f"| {r['length_m']:g} | {r['cost']:.3f} | {ab} | " +
+                 ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in r["poles"]) + " |")
+    L.append("")
+    L.append("## What eq. 13 demands of this vehicle")
+    L.append("")
+    L.append("Force derivatives eq. 13 implies for the calibrated vehicle's mass matrix "
+             "(F = M [A; B] rows w, q; dimensional, Z in N per unit state, M in N m):")
+    L.append("")
+    L.append("| derivative | eq. 13 needs | vehicle has |")
+    L.append("|---|---|---|")
+    for k in need:
+        L.append(f"| {k} | {need[k]:.4g} | {have[k]:.4g} |")
+    L.append("")
+    for k, v in s.demands.items():
+        L.append(f"- {k}: " + ", ".join(f"{a} {b:.4g}" for a, b in v.items()))
+    if off is not None:
+        L.append("")
+        L.append("## Off-nominal mismatch of the calibrated MuJoCo vehicle")
+        L.append("")
+        L.append("RMS log-ratio over the 11 features (0 = eq. 13 exactly; 0.69 = a factor 2 on average).")
+        L.append("")
+        L.append("Columns: RMS log-ratio over the 11 features; RMS ln gain ratio and RMS phase error of "
+                 "theta/delta and z/delta over 0.2-5 rad/s; against eq. 13 as printed (U = 5 m/s) and, "
+                 "for the speed sweep, against eq. 13 carried to U by eq. 5.")
+        L.append("")
+        L.append("| operating point | features vs eq. 13 | gain vs eq. 13 | phase (deg) vs eq. 13 | "
+                 "features vs eq. 13 at U | gain vs eq. 13 at U | poles (1/s) |")
+        L.append("|---|---|---|---|---|---|---|")
+
+        def row(label, r, r_u=None):
+            m_ = r["vs_eq13"]
+            cells = [f"{m_['rms']:.3f}", f"{m_['io_rms_gain']:.3f}", f"{m_['io_rms_phase_deg']:.1f}"]
+            cells += ([f"{r_u['rms']:.3f}", f"{r_u['io_rms_gain']:.3f}"] if r_u else ["", ""])
+            return (f"| {label} | " + " | ".join(cells) + " | " +
+                    ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in r["poles"]) + " |")
+
+        for r in off["speed"]:
+            L.append(row(f"U = {r['speed_mps']:g} m/s", r, r["vs_eq13_at_U"]))
+        for r in off["pitch"]:
+            L.append(row(f"pitch {r['pitch_deg']:+g} deg", r))
+        for r in off["buoyancy"]:
+            if "error" in r:
+                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W | no trim: {r['error']} | | | | | |")
+            else:
+                L.append(row(f"net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W", r))
+        L.append("")
+        L.append("![off-nominal](offnominal.png)")
+    L.append("")
+    L.append("![fit](fit.png)")
+    return "\n".join(L) + "\n"
+
+
+def write_calibration_study(s: CalibrationStudy, out: Path) -> None:
+    """Write ``calibration.json``, ``offnominal.json`` (when the sweep ran), ``offnominal.png``,
+    ``fit.png`` and ``report.md`` into ``out``."""
+    (out / "calibration.json").write_text(json.dumps(calibration_record(s), indent=2, default=float) + "\n")
+    if s.offnominal is not None:
+        (out / "offnominal.json").write_text(json.dumps(s.offnominal, indent=2) + "\n")
+        offnominal_figure(s.offnominal, out / "offnominal.png")
+    fit_figure(s.cal, s.equal_weight, s.baseline_features, s.target, out / "fit.png")
+    (out / "report.md").write_text(calibration_report(s))
