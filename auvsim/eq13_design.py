@@ -19,19 +19,27 @@ spheroid), the model's terms then follow one by one (:func:`design_for_eq13`):
   moment ``(X_udot - Z_wdot) U`` in M_w, ``-Z_qdot U`` in M_q) and the plane's own damping
   (its incidence includes ``-q x_p / U``) are taken out.
 
-``experiments/derive_default_vehicle.py`` runs it on the compiled default vehicle and prints
-the numbers that models/auv/ holds; tests/test_default_vehicle.py checks the result against
-eq. 13 entry by entry through MuJoCo's linearisation.
+:func:`derive_default_vehicle` runs it on the compiled default vehicle, iterating the plane
+position and CG height (which change the rigid-body mass matrix) until they settle;
+``experiments/derive_default_vehicle.py`` prints the numbers that models/auv/ holds
+(:func:`derivation_report`); tests/test_default_vehicle.py checks the result against eq. 13
+entry by entry through MuJoCo's linearisation.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
-__all__ = ["Eq13Design", "design_for_eq13", "lamb_spheroid_added_mass"]
+from auvsim import frames
+from auvsim.plant.calibration.derivatives import required_force_matrices
+from auvsim.vehicles import load_hydro_model, vehicle_dir
+
+__all__ = ["DefaultVehicleDerivation", "DerivationConfig", "Eq13Design", "derivation_report", "derive_default_vehicle",
+           "design_for_eq13", "lamb_spheroid_added_mass", "rigid_mass_uwq"]
 
 
 @dataclass(frozen=True)
@@ -94,15 +102,13 @@ def design_for_eq13(M_rb_uwq: np.ndarray, weight_N: float, Xudot: float, Zwdot: 
     m33 = m - Zwdot
     m55 = float(M[2, 2]) - Mqdot
     Aw, Aq = A[1, :3], A[2, :3]
-    Bwq = B[1:3]
     if Aq[0] == 0.0:
         raise ValueError("A[q, theta] must be non-zero")
     m35 = -m33 * Aw[0] / Aq[0]   # = -Z_qdot (added) - m x_G (rigid, 0 here)
     m35_added = m35 - float(M[1, 2])
     mzg = float(M[0, 2])
     M2 = np.array([[m33, m35], [m35, m55 - mzg * mzg / m11]])
-    F = M2 @ np.vstack([Aw, Aq])
-    G = M2 @ Bwq
+    F, G = required_force_matrices(A, B, M2)
     z_G = -F[1, 0] / weight_N
     K = G[0] / (U * U)
     x_p = -G[1] / G[0]
@@ -113,3 +119,120 @@ def design_for_eq13(M_rb_uwq: np.ndarray, weight_N: float, Xudot: float, Zwdot: 
     Muq = (F[1, 2] - m35_added * U + Kw * x_p * x_p * U) / U
     return Eq13Design(Zqdot_kg_m=-m35_added, z_G_m=z_G, plane_lift_gain_kg_per_m=K, plane_x_m=x_p,
                       Zuw=Zuw, Zuq=Zuq, Muw=Muw, Muq=Muq, F=F, G=G)
+
+
+@dataclass(frozen=True)
+class DerivationConfig:
+    """Settings of experiments/derive_default_vehicle.py (its TOML keys).
+
+    Attributes:
+        speed_mps: U, m/s. vehicle: the folder of models/ derived.
+    """
+
+    speed_mps: float = field(metadata={"min": 0.0, "lo_open": True})
+    vehicle: str
+    source: str = field(default="", metadata={"internal": True})
+
+
+def rigid_mass_uwq(spec: mujoco.MjSpec) -> tuple[np.ndarray, float, float]:
+    """Compile ``spec`` and return its rigid-body mass matrix of (u, w, q) in FRD at the free
+    joint's origin (3, 3; kg, kg m, kg m^2), the total mass (kg) and the weight (N)."""
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    mujoco.mj_crb(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    Mf = frames.mat6_mj_to_frd(M[:6, :6])
+    idx = [0, 2, 4]
+    mass = float(Mf[0, 0])
+    return Mf[np.ix_(idx, idx)], mass, mass * float(np.linalg.norm(m.opt.gravity))
+
+
+@dataclass(frozen=True)
+class DefaultVehicleDerivation:
+    """What :func:`derive_default_vehicle` found (FRD at the CB, SI).
+
+    Attributes:
+        added_mass: Lamb's (X_udot, Z_wdot, M_qdot) of the hull spheroid, kg, kg, kg m^2.
+        rigid_mass_uwq: (3, 3) rigid-body mass of (u, w, q) with the settled plane and CG.
+        hull_mass_kg, plane_mass_kg: the hull body's and the stern plane's masses, kg.
+        design: the eq. 13 design at the settled point.
+    """
+
+    added_mass: tuple[float, float, float]
+    rigid_mass_uwq: np.ndarray
+    hull_mass_kg: float
+    plane_mass_kg: float
+    design: Eq13Design
+
+    @property
+    def hull_inertial_pos_m(self) -> tuple[float, float, float]:
+        """The hull body's ``<inertial pos>`` (MuJoCo body frame, z up) that puts the whole
+        vehicle's CG under the CB at ``design.z_G_m`` below it, m."""
+        m_h, m_p, des = self.hull_mass_kg, self.plane_mass_kg, self.design
+        return (-m_p * des.plane_x_m / m_h, 0.0, -des.z_G_m * (m_h + m_p) / m_h)
+
+
+def derive_default_vehicle(speed_mps: float, vehicle: str = "auv", iterations: int = 20) -> DefaultVehicleDerivation:
+    """Iterate the plane position and CG height of ``models/<vehicle>`` until eq. 13's design settles.
+
+    The plane's position and the CG height change the rigid-body mass matrix that
+    :func:`design_for_eq13` starts from, so the design is repeated on the edited model (MjSpec,
+    the files are not changed) until the plane moves by < 1e-10 m and the CG by < 1e-12 m.
+    The plane's drag gain follows its lift gain (1/2 rho S = K / C_L_alpha).
+
+    Args:
+        speed_mps: U, m/s.
+        vehicle: a folder of models/ with the hull geom ``hull`` (a prolate spheroid), bodies
+            ``auv`` and ``stern_plane``, and a hinged fin in its hydro.toml.
+        iterations: at most this many rounds.
+    """
+    from mpc.model import PAPER_A, PAPER_B
+
+    folder = vehicle_dir(vehicle)
+    hm = load_hydro_model(folder / "hydro.toml")
+    spec = mujoco.MjSpec.from_file(str(folder / "scene.xml"))
+    rho = spec.option.density
+    hull_geom = spec.geom("hull")
+    a, b = float(hull_geom.size[0]), float(hull_geom.size[1])
+    Xud, Zwd, Mqd = lamb_spheroid_added_mass(a, b, rho)
+    plane = [f for f in hm.fins if f.hinge][0]
+    hull, pb = spec.body("auv"), spec.body("stern_plane")
+    m_h = hull.mass
+    m_p = pb.mass
+    x_p, z_g = float(pb.pos[0]), 0.0
+    A13, B13 = np.array(PAPER_A), np.array(PAPER_B)
+    for _ in range(iterations):
+        pb.pos = [x_p, 0.0, 0.0]
+        hull.ipos = [-m_p * x_p / m_h, 0.0, -z_g * (m_h + m_p) / m_h]
+        M, _mass, W = rigid_mass_uwq(spec)
+        des = design_for_eq13(M, W, Xud, Zwd, Mqd, speed_mps, A13, B13, plane_drag_gain_kg_per_m=0.0)
+        drag_gain = des.plane_lift_gain_kg_per_m / plane.lift_slope_per_rad * plane.drag_coefficient
+        des = design_for_eq13(M, W, Xud, Zwd, Mqd, speed_mps, A13, B13, plane_drag_gain_kg_per_m=drag_gain)
+        if abs(des.plane_x_m - x_p) < 1e-10 and abs(des.z_G_m - z_g) < 1e-12:
+            break
+        x_p, z_g = des.plane_x_m, des.z_G_m
+    return DefaultVehicleDerivation(added_mass=(Xud, Zwd, Mqd), rigid_mass_uwq=M, hull_mass_kg=m_h,
+                                    plane_mass_kg=m_p, design=des)
+
+
+def derivation_report(d: DefaultVehicleDerivation) -> str:
+    """The values models/auv/auv.xml and hydro.toml must hold, with the implied quantities (text)."""
+    Xud, Zwd, Mqd = d.added_mass
+    des = d.design
+    x, _, z = d.hull_inertial_pos_m
+    return "\n".join([
+        f"Lamb added mass: X_udot {Xud:.6g} kg, Z_wdot {Zwd:.6g} kg, M_qdot {Mqd:.6g} kg m^2",
+        f"rigid mass (u, w, q) FRD at the CB:\n{np.array2string(d.rigid_mass_uwq, precision=6)}",
+        "auv.xml:",
+        f"  stern_plane body pos x = {des.plane_x_m:.6f} m",
+        f"  hull inertial pos = ({x:.6f}, 0, {z:.7f}) m"
+        f"  (whole-vehicle z_G = {des.z_G_m * 1e3:.4f} mm below the CB)",
+        "hydro.toml:",
+        f"  Zqdot = Mwdot = {des.Zqdot_kg_m:.6g}",
+        f"  stern_plane x = {des.plane_x_m:.6f}, lift_gain = {des.plane_lift_gain_kg_per_m:.6g}",
+        f"  Zuw = {des.Zuw:.6g}, Zuq = {des.Zuq:.6g}, Muw = {des.Muw:.6g}, Muq = {des.Muq:.6g}",
+        f"F = {des.F.tolist()}\nG = {des.G.tolist()}",
+    ])

@@ -45,7 +45,12 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T
     """``cls`` built from TOML-shaped ``data``; a missing, unknown or bad key is a
     :class:`~auvsim.scenario.ScenarioError` naming ``source`` and the key."""
     _check_required(cls, data, source, "")
-    cfg = _build(cls, data, source, "")
+    try:
+        cfg = _build(cls, data, source, "")
+    except ScenarioError:
+        raise
+    except ValueError as exc:  # a check across keys in the dataclass's __post_init__
+        raise ScenarioError(f"{source}: {exc}") from None
     if any(f.name == "source" for f in dataclasses.fields(cls)):
         cfg = dataclasses.replace(cfg, source=source)
     return cfg

@@ -10,6 +10,7 @@ the JSON records and the PNG figures (matplotlib on the Agg backend, no display 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +24,10 @@ from scipy import signal  # noqa: E402
 from auvsim.plant.calibration.eq13_fit import CALIBRATION_FIXED, CALIBRATION_PARAMETERS  # noqa: E402
 from auvsim.plant.calibration.features import FEATURE_NAMES, mismatch  # noqa: E402
 from auvsim.plant.calibration.study import CalibrationStudy, calibration_record, poles  # noqa: E402
+from auvsim.plant.linearization_study import LinearizationComparison, matrices_record  # noqa: E402
 
-__all__ = ["bode_figure", "calibration_report", "fit_figure", "offnominal_figure", "step_figure",
-           "write_calibration_study"]
+__all__ = ["bode_figure", "calibration_report", "comparison_report", "fit_figure", "offnominal_figure",
+           "step_figure", "write_calibration_study", "write_comparison"]
 
 
 # ------------------------------------------------------------------ calibration against eq. 13
@@ -229,3 +231,148 @@ def write_calibration_study(s: CalibrationStudy, out: Path) -> None:
         offnominal_figure(s.offnominal, out / "offnominal.png")
     fit_figure(s.cal, s.equal_weight, s.baseline_features, s.target, out / "fit.png")
     (out / "report.md").write_text(calibration_report(s))
+
+
+# ------------------------------------------------------------------ linearisation against eq. 13
+def bode_figure(models, path: Path, output: str, speed: float) -> None:
+
+
+    idx = {"z": 3, "theta": 0}[output]
+    w = np.logspace(-3, 2, 600)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    for name, (A, B) in models.items():
+        n = 4 if output == "z" else 3
+        C = np.zeros((1, n))
+        C[0, idx] = 1.0
+        _, H = signal.freqresp(signal.StateSpace(A[:n, :n], np.asarray(B).reshape(4, 1)[:n], C,
+                                                 np.zeros((1, 1))), w)
+        ax1.semilogx(w, 20 * np.log10(np.abs(H)), label=name)
+        ax2.semilogx(w, np.degrees(np.unwrap(np.angle(H))), label=name)
+    unit = "m/rad" if output == "z" else "rad/rad"
+    ax1.set_ylabel(f"|{output}/delta| (dB re 1 {unit})")
+    ax2.set_ylabel("phase (deg)")
+    ax2.set_xlabel("frequency (rad/s)")
+    ax1.set_title(f"{output}/delta at U = {speed:g} m/s")
+    for ax in (ax1, ax2):
+        ax.grid(True, which="both", alpha=0.3)
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def step_figure(t, resp, path: Path, step_rad: float) -> None:
+
+
+    fig, axs = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    labels = ("theta (rad)", "w (m/s)", "q (rad/s)", "z (m)")
+    for k, ax in enumerate(axs.ravel()):
+        for name, y in resp.items():
+            ax.plot(t, y[:, k], label=name, lw=1.2, ls="--" if "nonlinear" in name else "-")
+        ax.set_ylabel("d" + labels[k])
+        ax.grid(alpha=0.3)
+    for ax in axs[1]:
+        ax.set_xlabel("t (s)")
+    axs[0, 0].legend(fontsize=8)
+    fig.suptitle(f"response to a {np.degrees(step_rad):.2g} deg plane step (deviation from trim)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _fmt(v, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, complex) or (hasattr(v, "imag") and abs(getattr(v, "imag", 0.0)) > 0):
+        return f"{v.real:.{digits}g}{v.imag:+.{digits}g}j"
+    return f"{float(v):.{digits}g}"
+
+
+def _cplx(v) -> str:
+    v = complex(v)
+    return f"{v.real:.4g}" if abs(v.imag) < 1e-12 else f"{v.real:.4g} {'+' if v.imag >= 0 else '-'} {abs(v.imag):.4g}j"
+
+
+def comparison_report(c: LinearizationComparison) -> str:
+    """``report.md`` of the comparison: A and B entry by entry, poles, zeros, gains, cross-checks."""
+    cfg, lin, vehicle_name, scene = c.config, c.lin, c.vehicle_name, c.scene
+    models, table, summaries, check = c.models, c.table, c.summaries, c.transition
+    an_err, diverged = c.analytic_vs_mujoco, c.step_diverged
+    names = list(models)
+    others = [n for n in names if n != "eq. 13"]
+    L = [f"# Vehicle linearisation vs eq. 13 (U = {cfg.speed_mps:g} m/s, depth {cfg.depth_m:g} m)", ""]
+    L.append(f"Vehicle `{vehicle_name}` ({c.hydro_kind.value} model), scene `{scene}`. "
+             f"Trim: thrust {lin.trim.thrust_N:.4g} N, "
+             f"plane {lin.trim.delta_rad:.3g} rad, pitch {lin.trim.pitch_rad:.3g} rad "
+             f"(servo setpoint {lin.trim.delta_cmd_rad:.3g} rad).")
+    L.append(f"Linearisation: {lin.method} Jacobian of MuJoCo's dynamics, {lin.input_mode}; "
+             f"physics step {lin.dt:g} s.")
+    L.append("")
+    L.append("## A and B entry by entry")
+    L.append("")
+    L.append("| entry | " + " | ".join(names) + " | " + " | ".join(f"rel. diff {n}" for n in others) + " |")
+    L.append("|---" * (1 + len(names) + len(others)) + "|")
+    for row in table:
+        vals = [_fmt(row[n]) for n in names]
+        rels = ["-" if row[f"rel_{n}"] is None else f"{100 * row[f'rel_{n}']:+.1f} %" for n in others]
+        L.append(f"| {row['entry']} | " + " | ".join(vals) + " | " + " | ".join(rels) + " |")
+    L.append("")
+    L.append("Relative difference = (model - eq. 13) / |eq. 13|.")
+    L.append("")
+    L.append("## Poles, zeros, gains")
+    L.append("")
+    L.append("| quantity | " + " | ".join(names) + " |")
+    L.append("|---" * (1 + len(names)) + "|")
+    rows = [
+        ("poles (1/s)", lambda s: ", ".join(_cplx(p) for p in s.poles)),
+        ("stable (excl. depth integrator)", lambda s: str(s.stable)),
+        ("zeros of z/delta (1/s)", lambda s: ", ".join(_cplx(p) for p in s.zeros_z) or "none"),
+        ("leading coefficient of z/delta", lambda s: _fmt(s.gain_z)),
+        ("zeros of theta/delta (1/s)", lambda s: ", ".join(_cplx(p) for p in s.zeros_theta) or "none"),
+        ("leading coefficient of theta/delta", lambda s: _fmt(s.gain_theta)),
+        ("steady theta per delta (rad/rad)", lambda s: _fmt(s.dc_theta_per_delta)),
+        ("steady w per delta ((m/s)/rad)", lambda s: _fmt(s.dc_w_per_delta)),
+        ("steady dz/dt per delta ((m/s)/rad)", lambda s: _fmt(s.dc_climb_per_delta)),
+    ]
+    for label, f in rows:
+        L.append(f"| {label} | " + " | ".join(f(summaries[n]) for n in names) + " |")
+    L.append("")
+    L.append("z has an integrator (dz/dt = -U theta + w), so its steady-state gain is given as the "
+             "steady depth rate per plane angle; theta/delta's DC gain is that of the "
+             "(theta, w, q) block.")
+    L.append("")
+    L.append("## Cross-checks of the linearisation")
+    L.append("")
+    if an_err is not None:
+        L.append(f"- Closed-form model (auvsim.plant.calibration) vs MuJoCo: max |difference| / max |entry| = "
+                 f"{an_err:.2e}.")
+    for label, r in check.items():
+        if "error" in r:
+            L.append(f"- mjd_transitionFD + matrix log at {label} ({r['dt']:g} s): not usable - {r['error']}")
+        else:
+            L.append(f"- mjd_transitionFD + matrix log at {label} ({r['dt']:g} s): max relative "
+                     f"difference to the continuous Jacobian {r['max_rel_diff']:.3g} (first order in dt).")
+    cpl = ", ".join(f"{k} {v:.1e}" for k, v in lin.coupling.items())
+    L.append(f"- Coupling of the dropped states into the marine rows (relative): {cpl}.")
+    L.append(f"- Marine-state rate left at trim: {np.array2string(lin.trim_residual, precision=2)}.")
+    if diverged:
+        L.append(f"- The nonlinear step response diverged: {diverged}")
+    L.append("")
+    L.append("## Figures")
+    L.append("")
+    L.append("![z/delta](bode_z.png)\n\n![theta/delta](bode_theta.png)\n\n![step](step.png)")
+    return "\n".join(L) + "\n"
+
+
+def write_comparison(c: LinearizationComparison, out: Path) -> None:
+    """Write ``matrices.json``, ``bode_z.png``, ``bode_theta.png``, ``step.png`` and ``report.md`` into ``out``."""
+    (out / "matrices.json").write_text(json.dumps(matrices_record(c), indent=2) + "\n")
+    speed = c.config.speed_mps
+    with warnings.catch_warnings():
+        # scipy's tf normalisation warns about the structurally zero leading numerator terms
+        # of z/delta and theta/delta (B[theta] = B[z] = 0); they are exact zeros, not noise.
+        warnings.simplefilter("ignore", signal.BadCoefficients)
+        bode_figure(c.plot_models, out / "bode_z.png", "z", speed)
+        bode_figure(c.plot_models, out / "bode_theta.png", "theta", speed)
+    step_figure(c.t, c.responses, out / "step.png", c.config.step_rad)
+    (out / "report.md").write_text(comparison_report(c))
