@@ -22,7 +22,7 @@ spheroid), the model's terms then follow one by one (:func:`design_for_eq13`):
 :func:`derive_default_vehicle` runs it on the compiled default vehicle, iterating the plane
 position and CG height (which change the rigid-body mass matrix) until they settle;
 ``experiments/derive_default_vehicle.py`` prints the numbers that models/auv/ holds
-(:func:`derivation_report`); tests/test_default_vehicle.py checks the result against eq. 13
+(:func:`derivation_report`); tests/test_maneuvering.py checks the result against eq. 13
 entry by entry through MuJoCo's linearisation.
 """
 
@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 
 from auvsim import frames
+from auvsim.config.script_config import value_range
 from auvsim.plant.calibration.derivatives import required_force_matrices
 from auvsim.vehicles import load_hydro_model, vehicle_dir
 
@@ -129,7 +130,7 @@ class DerivationConfig:
         speed_mps: U, m/s. vehicle: the folder of models/ derived.
     """
 
-    speed_mps: float = field(metadata={"min": 0.0, "lo_open": True})
+    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
     vehicle: str
     source: str = field(default="", metadata={"internal": True})
 

@@ -7,7 +7,8 @@ Compiles models/auv (MjSpec), iterates the plane position and CG height (which c
 rigid-body mass matrix) with ``auvsim.eq13_design.derive_default_vehicle`` until they settle,
 and prints the values that models/auv/auv.xml and hydro.toml must hold, with the implied
 physical quantities.  It does not edit the files (one source of truth: the model files;
-tests/test_default_vehicle.py checks them against eq. 13).
+tests/test_maneuvering.py checks them against eq. 13, tests/test_calibration.py that they
+are this derivation's fixed point).
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ synthetic target (round trip).
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
@@ -228,3 +229,166 @@ def test_calibrate_round_trip_through_the_full_objective() -> None:
     np.testing.assert_allclose(cal.A, A, rtol=1e-4, atol=1e-8)
     np.testing.assert_allclose(cal.B, B, rtol=1e-4, atol=1e-8)
     assert np.max(np.abs(cal.io_log_ratio)) < 1e-4
+
+
+# ------------------------------------------------------------------ MJCF edits by MjSpec
+def _numeric_fields(m: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every numeric array and scalar of a compiled model and of its options."""
+    out = {}
+    for obj, prefix in ((m, ""), (m.opt, "opt.")):
+        for k in dir(obj):
+            if k.startswith("_"):
+                continue
+            try:
+                v = getattr(obj, k)
+            except Exception:  # some accessors raise for absent plugins
+                continue
+            if isinstance(v, np.ndarray) and v.dtype.kind in "fiub":
+                out[prefix + k] = v
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                out[prefix + k] = np.asarray(v)
+    return out
+
+
+def _differing_fields(m1: mujoco.MjModel, m2: mujoco.MjModel) -> list[str]:
+    f1, f2 = _numeric_fields(m1), _numeric_fields(m2)
+    return sorted(k for k in set(f1) | set(f2)
+                  if k not in f1 or k not in f2 or f1[k].shape != f2[k].shape
+                  or not np.array_equal(f1[k], f2[k], equal_nan=True))
+
+
+_TEST_DESIGN = dict(length_m=3.0, diameter_m=0.33, k_pitch_over_length=0.2, bg_m=0.01,
+                    plane_semichord_m=0.06, plane_semispan_m=0.12, plane_thickness_ratio=0.12,
+                    plane_station=-0.9, plane_cl_alpha=2.5, hull_cn_alpha=1.2)
+
+
+def test_written_vehicle_file_compiles_to_the_edited_spec(tmp_path) -> None:
+    """Round trip: the auv.xml that MjSpec writes compiles to exactly the model of the edited
+    spec (every numeric field); a different design does not (the comparison can fail)."""
+    from auvsim.plant.calibration import design_spec
+
+    des = AUVDesign(**_TEST_DESIGN)
+    write_design_scene(des, tmp_path / "a", thrust_max_N=2000.0, servo_scale=5.0)
+    m_file = mujoco.MjModel.from_xml_path(str(tmp_path / "a" / "auv.xml"))
+    m_spec = design_spec(des, thrust_max_N=2000.0, servo_scale=5.0).compile()
+    assert _differing_fields(m_file, m_spec) == []
+    other = design_spec(des.replace(bg_m=0.02), thrust_max_N=2000.0, servo_scale=5.0).compile()
+    assert "body_ipos" in _differing_fields(m_file, other)
+
+
+def test_mjspec_edit_writes_the_design_numbers(tmp_path) -> None:
+    """The compiled scene holds the design's numbers (6 significant digits, as the file: relative
+    error <= 5e-6) and the
+    actuator edits: thruster range, servo kp and kv and hinge armature scaled together."""
+    from auvsim.plant.calibration.mjcf_edit import DEFAULT_DESIGN_SOURCE
+
+    des = AUVDesign(**_TEST_DESIGN)
+    m0 = mujoco.MjModel.from_xml_path(str(DEFAULT_DESIGN_SOURCE / "scene.xml"))
+    m = mujoco.MjModel.from_xml_path(str(write_design_scene(des, tmp_path, thrust_max_N=2000.0, servo_scale=5.0)))
+    vals = des.mjcf_values()
+
+    def geom(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+
+    def body(name):
+        return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    np.testing.assert_allclose(m.geom_size[geom("hull")], vals["hull.size"], rtol=5e-6)
+    for name in ("fin_top", "plane_port"):
+        cls = "fin" if name.startswith("fin") else "plane"
+        np.testing.assert_allclose(m.geom_size[geom(name)], vals[f"{cls}.size"], rtol=5e-6)
+        np.testing.assert_allclose(m.geom_fluid[geom(name), 1:6], vals["fluidcoef"][cls], rtol=5e-6, atol=1e-12)
+    assert m.body_mass[body("auv")] == pytest.approx(vals["hull.inertial.mass"], rel=5e-6)
+    assert m.body_mass[body("stern_plane")] == pytest.approx(vals["stern_plane.inertial.mass"], rel=5e-6)
+    np.testing.assert_allclose(m.body_pos[body("stern_plane")], vals["stern_plane.body.pos"], rtol=5e-6, atol=1e-12)
+    servo = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "stern_plane_servo")
+    assert m.actuator_gainprm[servo, 0] == pytest.approx(5.0 * m0.actuator_gainprm[servo, 0], rel=5e-6)
+    assert m.actuator_biasprm[servo, 1] == -m.actuator_gainprm[servo, 0]
+    assert m.actuator_biasprm[servo, 2] == pytest.approx(5.0 * m0.actuator_biasprm[servo, 2], rel=5e-6)
+    hinge = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "stern_plane")
+    assert m.dof_armature[m.jnt_dofadr[hinge]] == pytest.approx(5.0 * m0.dof_armature[m0.jnt_dofadr[hinge]], rel=5e-6)
+    thr = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "thruster")
+    np.testing.assert_array_equal(m.actuator_ctrlrange[thr], [0.0, 2000.0])
+    with pytest.raises(ValueError, match="servo_scale"):
+        write_design_scene(des, tmp_path / "bad", servo_scale=0.0)
+
+
+# ------------------------------------------------------------------ eq. 13 design of the default vehicle
+def test_lamb_added_mass_matches_mujocos_virtual_inertia() -> None:
+    """Lamb's closed form for a prolate spheroid (eq13_design) and MuJoCo's ellipsoid formula
+    (Carlson integrals, calibration) are two derivations of the same added mass."""
+    from auvsim.eq13_design import lamb_spheroid_added_mass
+
+    for a, b in ((1.8218, 0.151816), (1.0, 0.5), (3.0, 0.2)):
+        Xud, Zwd, Mqd = lamb_spheroid_added_mass(a, b, 1025.0)
+        mA, IA = ellipsoid_virtual_inertia((a, b, b))
+        assert -Xud == pytest.approx(1025.0 * mA[0], rel=1e-9)
+        assert -Zwd == pytest.approx(1025.0 * mA[2], rel=1e-9)
+        assert -Mqd == pytest.approx(1025.0 * IA[1], rel=1e-9)
+
+
+def test_derivation_reproduces_the_default_vehicle_files() -> None:
+    """The derivation of experiments/derive_default_vehicle.py, run on models/auv, gives the
+    numbers those files hold (to the digits written there): the files are its fixed point."""
+    from auvsim.eq13_design import derive_default_vehicle
+    from auvsim.vehicles import load_hydro_model, vehicle_dir
+
+    d = derive_default_vehicle(5.0)
+    spec = mujoco.MjSpec.from_file(str(vehicle_dir("auv") / "scene.xml"))
+    assert spec.body("stern_plane").pos[0] == pytest.approx(d.design.plane_x_m, abs=1e-6)
+    np.testing.assert_allclose(spec.body("auv").ipos, d.hull_inertial_pos_m, atol=1e-6)
+    plane = [f for f in load_hydro_model(vehicle_dir("auv") / "hydro.toml").fins if f.hinge][0]
+    assert plane.x_m == pytest.approx(d.design.plane_x_m, abs=1e-6)
+    assert plane.lift_gain_kg_per_m == pytest.approx(d.design.plane_lift_gain_kg_per_m, rel=1e-5)
+
+
+# ------------------------------------------------------------------ the scripts' configuration files
+def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> None:
+    from auvsim.cli import InputError
+    from auvsim.config.script_config import load_script_config
+    from auvsim.eq13_design import DerivationConfig
+    from auvsim.plant.calibration.study import CalibrationStudyConfig
+    from auvsim.plant.linearization_study import ComparisonConfig
+    from auvsim.scenario import ScenarioError
+
+    configs = Path(__file__).resolve().parents[1] / "experiments" / "configs"
+    cal = load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml",
+                             {"--starts": 3, "--skip-offnominal": False},
+                             {"--starts": "starts", "--skip-offnominal": "offnominal"})
+    assert (cal.starts, cal.offnominal, cal.speed_mps) == (3, False, 5.0)
+    cmp_ = load_script_config(ComparisonConfig, configs / "compare_linearization.toml")
+    assert cmp_.vehicle is None and cmp_.scene is None
+    assert load_script_config(DerivationConfig, configs / "derive_default_vehicle.toml").vehicle == "auv"
+    with pytest.raises(InputError, match=r"--starts 0: key 'starts' = 0 out of range"):
+        load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml", {"--starts": 0},
+                           {"--starts": "starts"})
+    bad = tmp_path / "bad.toml"
+    text = (configs / "compare_linearization.toml").read_text()
+    bad.write_text(text.replace("depth_m = 20.0", "depht_m = 20.0"))
+    with pytest.raises(ScenarioError, match=r"bad.toml: missing key 'depth_m'"):
+        load_script_config(ComparisonConfig, bad)
+    bad.write_text(text + "\nspeed = 3.0\n")
+    with pytest.raises(ScenarioError, match=r"bad.toml: unknown key 'speed'"):
+        load_script_config(ComparisonConfig, bad)
+    bad.write_text(text + '\nvehicle = "auv"\nscene = "x.xml"\n')
+    with pytest.raises(ScenarioError, match=r"bad.toml: keys 'vehicle' and 'scene' exclude each other"):
+        load_script_config(ComparisonConfig, bad)
+
+
+def test_scripts_refuse_bad_options_in_one_line_before_any_work(tmp_path) -> None:
+    """A bad option is exit 2 with one line naming the option and the key; nothing is written."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, MUJOCO_GL="disable")
+    for script, argv, needle in (
+            ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: key 'starts'"),
+            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"], "--depth 0.5: key 'depth_m'"),
+            ("derive_default_vehicle.py", ["--speed", "-1"], "--speed -1.0: key 'speed_mps'")):
+        r = subprocess.run([sys.executable, str(root / "experiments" / script), *argv], capture_output=True,
+                           text=True, timeout=120, env=env)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2, (script, r.stderr)
+        assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0], (script, lines)
+    assert not (tmp_path / "cal").exists() and not (tmp_path / "cmp").exists()

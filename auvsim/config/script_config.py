@@ -20,9 +20,15 @@ from typing import Any, TypeVar
 from auvsim.cli import InputError
 from auvsim.scenario import ScenarioError, _build, read_toml
 
-__all__ = ["load_script_config", "config_from_mapping"]
+__all__ = ["config_from_mapping", "load_script_config", "value_range"]
 
 T = TypeVar("T")
+
+
+def value_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
+    """Field metadata of a number's allowed range [lo, hi] (``lo_open``: lo itself excluded),
+    as the scenario engine reads it."""
+    return {"min": lo, "max": hi, "lo_open": lo_open}
 
 
 def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str) -> None:

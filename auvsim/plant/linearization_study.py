@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from auvsim.config.script_config import value_range
 from auvsim.linearize import (
     ModelSummary,
     VehicleLinearization,
@@ -39,10 +40,6 @@ __all__ = ["ComparisonConfig", "LinearizationComparison", "compare_with_eq13", "
 EQ13_SPEED_MPS = 5.0
 
 
-def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
-    return {"min": lo, "max": hi, "lo_open": lo_open}
-
-
 @dataclass(frozen=True)
 class ComparisonConfig:
     """Settings of the comparison (the keys of experiments/configs/compare_linearization.toml).
@@ -56,10 +53,10 @@ class ComparisonConfig:
         scene: scene MJCF of a vehicle outside models/ (not with ``vehicle``).
     """
 
-    speed_mps: float = field(metadata=_range(0.0, lo_open=True))
-    depth_m: float = field(metadata=_range(1.0, lo_open=True))
-    step_rad: float = field(metadata=_range(-0.5, 0.5))
-    step_duration_s: float = field(metadata=_range(0.0, lo_open=True))
+    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
+    depth_m: float = field(metadata=value_range(1.0, lo_open=True))
+    step_rad: float = field(metadata=value_range(-0.5, 0.5))
+    step_duration_s: float = field(metadata=value_range(0.0, lo_open=True))
     vehicle: str | None = None
     scene: str | None = None
     source: str = field(default="", metadata={"internal": True})

@@ -23,7 +23,7 @@
     [M]  MuJoCo ellipsoid fluid model (mujoco.readthedocs.io, computation/fluid.html);
          force laws quoted in models/auv_ellipsoid/README.md.
     [A]  Engineering assumption for this testbed, stated where used.
-    [C]  Calibration against eq. 13: experiments/calibrate_vehicle.py (auvsim/calibration.py,
+    [C]  Calibration against eq. 13: experiments/calibrate_vehicle.py (auvsim/plant/calibration/,
          bounds and their reasons in models/auv_ellipsoid/README.md, 'Calibration against eq. 13').
 -->
 <mujoco model="auv">

@@ -27,7 +27,7 @@ from auvsim.plant.calibration.geometry import VehicleGeometry
 __all__ = ["AUVDesign", "PLANE_MATERIAL_DENSITY", "PLANE_PLATE_THICKNESS_OVER_CHORD", "actuator_sizing"]
 
 
-#: Density of the stern-plane material (aluminium), kg/m^3 (as in models/auv.xml).
+#: Density of the stern-plane material (aluminium), kg/m^3 (as in models/auv_ellipsoid/auv.xml).
 PLANE_MATERIAL_DENSITY = 2700.0
 #: Mean structural thickness of a plane half / its root chord: an aluminium plate standing in
 #: for a 12 %-thick section (the fluid ellipsoid's thickness is a separate, fluid-only number).
@@ -36,7 +36,7 @@ PLANE_PLATE_THICKNESS_OVER_CHORD = 0.08
 
 @dataclass(frozen=True)
 class AUVDesign:
-    """Physical parameters of the torpedo AUV of ``models/auv.xml`` that the fit may change.
+    """Physical parameters of the torpedo AUV of ``models/auv_ellipsoid/auv.xml`` that the fit may change.
 
     Geometry follows the MJCF: a prolate-spheroid hull (semi-axes L/2, D/2, D/2) whose centre
     is the CB and body origin O; two vertical fins and a two-half all-moving stern plane of

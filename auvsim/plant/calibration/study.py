@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from auvsim.config.script_config import value_range
 from auvsim.linearize import (
     VehicleLinearization,
     linearize_at_state,
@@ -51,17 +52,13 @@ __all__ = ["CalibrationStudy", "CalibrationStudyConfig", "StartDesign", "calibra
            "offnominal_sweep", "poles", "run_calibration_study"]
 
 
-def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
-    return {"min": lo, "max": hi, "lo_open": lo_open}
-
-
 @dataclass(frozen=True)
 class StartDesign:
     """The design the fit starts from and takes every unfitted field from (``AUVDesign`` fields)."""
 
-    length_m: float = field(metadata=_range(0.0, lo_open=True))
-    diameter_m: float = field(metadata=_range(0.0, lo_open=True))
-    plane_thickness_ratio: float = field(metadata=_range(0.0, 1.0, lo_open=True))
+    length_m: float = field(metadata=value_range(0.0, lo_open=True))
+    diameter_m: float = field(metadata=value_range(0.0, lo_open=True))
+    plane_thickness_ratio: float = field(metadata=value_range(0.0, 1.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -84,19 +81,19 @@ class CalibrationStudyConfig:
         buoyancy_offsets: net buoyancy / weight of the sweep at ``speed_mps``.
     """
 
-    speed_mps: float = field(metadata=_range(0.0, lo_open=True))
-    depth_m: float = field(metadata=_range(1.0, lo_open=True))
-    starts: int = field(metadata=_range(1))
-    seed: int = field(metadata=_range(0))
-    pole_weight: float = field(metadata=_range(0.0))
-    io_weight: float = field(metadata=_range(0.0))
-    lengths_m: tuple[float, ...] = field(metadata=_range(0.0, lo_open=True))
+    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
+    depth_m: float = field(metadata=value_range(1.0, lo_open=True))
+    starts: int = field(metadata=value_range(1))
+    seed: int = field(metadata=value_range(0))
+    pole_weight: float = field(metadata=value_range(0.0))
+    io_weight: float = field(metadata=value_range(0.0))
+    lengths_m: tuple[float, ...] = field(metadata=value_range(0.0, lo_open=True))
     start_design: StartDesign
     baseline_vehicle: str
     offnominal: bool
-    speeds_mps: tuple[float, ...] = field(metadata=_range(0.0, lo_open=True))
-    pitch_offsets_deg: tuple[float, ...] = field(metadata=_range(-45.0, 45.0))
-    buoyancy_offsets: tuple[float, ...] = field(metadata=_range(-0.5, 0.5))
+    speeds_mps: tuple[float, ...] = field(metadata=value_range(0.0, lo_open=True))
+    pitch_offsets_deg: tuple[float, ...] = field(metadata=value_range(-45.0, 45.0))
+    buoyancy_offsets: tuple[float, ...] = field(metadata=value_range(-0.5, 0.5))
     source: str = field(default="", metadata={"internal": True})
 
     def provenance_record(self, source_scene: Path | str) -> dict[str, Any]:
