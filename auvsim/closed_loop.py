@@ -25,7 +25,6 @@ caller can still write it out.
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from collections.abc import Callable
@@ -38,6 +37,7 @@ from auvsim.disturbance import WaterMotion
 from auvsim.plants import Plant, PlantState
 from auvsim.scenario import ReferenceSpec, Scenario, ScenarioError
 from auvsim.sensors import SensorSuite
+from mpc.schema import whole_multiple
 
 #: Names of the per-sample signals a run records, each an (N,) array unless noted.
 SIGNALS: tuple[str, ...] = (
@@ -169,8 +169,8 @@ def run_closed_loop(
         A :class:`RunResult`; ``error`` is set if the plant diverged or a sample failed.
     """
     Ts = float(controller.Ts)
-    N = int(round(scenario.run.duration_s / Ts))
-    if not math.isclose(N * Ts, scenario.run.duration_s, rel_tol=0, abs_tol=1e-9 * max(1.0, N * Ts)):
+    N = whole_multiple(scenario.run.duration_s, Ts)
+    if N is None:
         raise ScenarioError(
             f"{scenario.source}: key 'run.duration_s' = {scenario.run.duration_s} is not a whole number "
             f"of control samples Ts = {Ts}"

@@ -36,6 +36,7 @@ from auvsim.cli import InputError
 from auvsim.provenance import REPO_ROOT, dumps_toml, update_provenance, write_provenance
 from auvsim.scenario import Scenario, ScenarioError
 from mpc import MPCConfig, load_controller_configs, paper_model
+from mpc.schema import whole_multiple
 
 CONFIG_DIR = REPO_ROOT / "experiments" / "configs"
 
@@ -521,8 +522,7 @@ def apply_options(scenario: Scenario, values: Mapping[str, Any], keys: Mapping[s
 def check_duration(scenario: Scenario, Ts: float, option: str | None = None) -> None:
     """The run's duration must be a whole number of control samples ``Ts`` (s)."""
     d = scenario.run.duration_s
-    n = round(d / Ts)
-    if n < 1 or not math.isclose(n * Ts, d, rel_tol=0, abs_tol=1e-9 * max(1.0, n * Ts)):
+    if not whole_multiple(d, Ts):  # None (not whole) or 0
         where = f"{option} {d:g}" if option else f"{scenario.source}: key 'run.duration_s' = {d:g}"
         raise InputError(f"{where}: must be a whole number (>= 1) of control samples Ts = {Ts:g} s")
 

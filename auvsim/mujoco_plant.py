@@ -23,7 +23,6 @@ that is checked when the first interval is advanced, naming both steps.
 from __future__ import annotations
 
 import functools
-import math
 
 import mujoco
 import numpy as np
@@ -34,6 +33,7 @@ from auvsim.recording import Shape, VehicleDrawing
 from auvsim.scenario import PlantSpec, Scenario, ScenarioError
 from auvsim.vehicle import Vehicle, VehicleVariant
 from auvsim.vehicles import DEFAULT_VEHICLE
+from mpc.schema import whole_multiple
 
 
 @functools.lru_cache(maxsize=8)
@@ -111,8 +111,8 @@ class MujocoPlant:
         n = self._steps.get(duration_s)
         if n is None:
             dt = self.vehicle.dt
-            n = int(round(duration_s / dt))
-            if n < 1 or not math.isclose(n * dt, duration_s, rel_tol=1e-9, abs_tol=1e-12):
+            n = whole_multiple(duration_s, dt)
+            if not n:  # None (not whole) or 0
                 raise ValueError(f"control interval {duration_s} s is not a whole number of physics "
                                  f"steps dt = {dt} s (set run.physics_dt_s or the controller's Ts)")
             self._steps[duration_s] = n

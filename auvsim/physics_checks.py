@@ -27,6 +27,8 @@ import mujoco
 import numpy as np
 from scipy.optimize import brentq
 
+from mpc.schema import whole_multiple
+
 
 __all__ = ["SurfaceCheck", "WaveFollowing", "PropulsionCheck", "surface_check", "wave_following",
            "propulsion_check", "hull_expected_floating"]
@@ -225,8 +227,8 @@ def wave_following(vehicle, period_s: float = 8.0, amplitude_mps: float = 0.3, d
     if abs(vehicle.buoyancy_N - vehicle.weight_N) > 1e-9 * vehicle.weight_N:
         raise ValueError(f"wave_following needs a neutrally buoyant vehicle, got B - W = "
                          f"{vehicle.buoyancy_N - vehicle.weight_N:.4g} N (VehicleVariant(net_buoyancy_N=0))")
-    n = int(round(sample_s / vehicle.dt))
-    if n < 1 or not math.isclose(n * vehicle.dt, sample_s, rel_tol=1e-9):
+    n = whole_multiple(sample_s, vehicle.dt)
+    if not n:  # None (not whole) or 0
         raise ValueError(f"sample_s = {sample_s} s is not a whole number of physics steps {vehicle.dt} s")
     om = 2.0 * math.pi / period_s
     vehicle.set_current(np.zeros(3))

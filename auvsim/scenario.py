@@ -21,34 +21,31 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal
+
+from mpc.schema import INTERNAL, ConfigError, build, check_keys, fail, rule, settings
 
 PlantKind = Literal["paper", "linearized", "mujoco"]
 ControllerKind = Literal["mpc", "mpc_unconstrained", "pid"]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario value is missing, unknown, of the wrong type or out of range."""
-
-
-def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
-    return {"min": lo, "max": hi, "lo_open": lo_open}
 
 
 @dataclass(frozen=True)
 class RunSpec:
     """Timing of a run."""
 
-    duration_s: float = field(default=120.0, metadata=_rng(0.0, 1e6, lo_open=True))
+    duration_s: float = field(default=120.0, metadata=rule(0.0, 1e6, lo_open=True))
     #: MuJoCo physics step, s; the controller's Ts must be a whole number of them. ``None``
     #: keeps the MJCF's step. At most 0.01 s: the vehicle's explicit (semi-implicit Euler)
     #: integration is verified to 0.005 s and diverges from about 0.012 s (models/auv_ellipsoid/README.md).
-    physics_dt_s: float | None = field(default=None, metadata=_rng(0.0, 0.01, lo_open=True))
+    physics_dt_s: float | None = field(default=None, metadata=rule(0.0, 0.01, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -58,7 +55,7 @@ class ReferenceSpec:
     ``steps`` is a list of ``[time_s, depth_m]`` pairs in increasing time.
     """
 
-    initial_depth_m: float = field(default=20.0, metadata=_rng(0.0, 1e4))
+    initial_depth_m: float = field(default=20.0, metadata=rule(0.0, 1e4))
     steps: tuple[tuple[float, float], ...] = ((10.0, 30.0), (80.0, 25.0))
 
 
@@ -72,20 +69,20 @@ class PlantSpec:
     kind: PlantKind = "mujoco"
     #: Which vehicle (a folder of models/, ``Vehicle.load``) the mujoco and linearized plants fly.
     vehicle: str = "auv"
-    speed_mps: float = field(default=5.0, metadata=_rng(0.5, 15.0))
+    speed_mps: float = field(default=5.0, metadata=rule(0.5, 15.0))
     #: Weight minus buoyancy, N; positive is heavy (sinks), negative light.
-    buoyancy_offset_N: float = field(default=0.0, metadata=_rng(-500.0, 500.0))
+    buoyancy_offset_N: float = field(default=0.0, metadata=rule(-500.0, 500.0))
     #: Vertical distance of the centre of gravity below the centre of buoyancy, m.
-    cg_cb_distance_m: float | None = field(default=None, metadata=_rng(0.0, 1.0))
-    added_mass_scale: float = field(default=1.0, metadata=_rng(0.0, 5.0))
-    drag_scale: float = field(default=1.0, metadata=_rng(0.0, 10.0))
-    lift_scale: float = field(default=1.0, metadata=_rng(0.0, 10.0))
-    plane_effectiveness: float = field(default=1.0, metadata=_rng(0.0, 5.0))
-    servo_time_constant_s: float | None = field(default=None, metadata=_rng(0.0, 5.0))
-    servo_rate_limit_rad_s: float | None = field(default=None, metadata=_rng(0.0, 100.0, lo_open=True))
+    cg_cb_distance_m: float | None = field(default=None, metadata=rule(0.0, 1.0))
+    added_mass_scale: float = field(default=1.0, metadata=rule(0.0, 5.0))
+    drag_scale: float = field(default=1.0, metadata=rule(0.0, 10.0))
+    lift_scale: float = field(default=1.0, metadata=rule(0.0, 10.0))
+    plane_effectiveness: float = field(default=1.0, metadata=rule(0.0, 5.0))
+    servo_time_constant_s: float | None = field(default=None, metadata=rule(0.0, 5.0))
+    servo_rate_limit_rad_s: float | None = field(default=None, metadata=rule(0.0, 100.0, lo_open=True))
     #: Initial pitch, rad (nose-up positive), and initial depth offset from r(0), m.
-    initial_pitch_rad: float = field(default=0.0, metadata=_rng(-1.0, 1.0))
-    initial_depth_offset_m: float = field(default=0.0, metadata=_rng(-100.0, 100.0))
+    initial_pitch_rad: float = field(default=0.0, metadata=rule(-1.0, 1.0))
+    initial_depth_offset_m: float = field(default=0.0, metadata=rule(-100.0, 100.0))
 
 
 @dataclass(frozen=True)
@@ -100,12 +97,12 @@ class DisturbanceSpec:
     """
 
     current_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gauss_markov_sigma_mps: float = field(default=0.0, metadata=_rng(0.0, 5.0))
-    gauss_markov_tau_s: float = field(default=60.0, metadata=_rng(0.0, 1e5, lo_open=True))
-    wave_height_m: float = field(default=0.0, metadata=_rng(0.0, 20.0))
-    wave_period_s: float = field(default=8.0, metadata=_rng(0.5, 30.0))
+    gauss_markov_sigma_mps: float = field(default=0.0, metadata=rule(0.0, 5.0))
+    gauss_markov_tau_s: float = field(default=60.0, metadata=rule(0.0, 1e5, lo_open=True))
+    wave_height_m: float = field(default=0.0, metadata=rule(0.0, 20.0))
+    wave_period_s: float = field(default=8.0, metadata=rule(0.5, 30.0))
     #: Direction the waves travel towards, rad from north.
-    wave_heading_rad: float = field(default=0.0, metadata=_rng(-math.pi, math.pi))
+    wave_heading_rad: float = field(default=0.0, metadata=rule(-math.pi, math.pi))
     #: Feed the measured vertical water velocity forward to the MPC as v(t); its future is
     #: unknown to the controller, so the present value is held over the preview. The
     #: measurement is perfect (no noise or delay): an upper bound on what feedforward buys.
@@ -121,11 +118,11 @@ class ChannelSpec:
     ``noise_std**2 * Ts``). A dropped sample repeats the last delivered value.
     """
 
-    noise_std: float = field(default=0.0, metadata=_rng(0.0, 100.0))
-    bias: float = field(default=0.0, metadata=_rng(-100.0, 100.0))
-    quantization: float = field(default=0.0, metadata=_rng(0.0, 10.0))
-    delay_s: float = field(default=0.0, metadata=_rng(0.0, 10.0))
-    dropout_probability: float = field(default=0.0, metadata=_rng(0.0, 1.0))
+    noise_std: float = field(default=0.0, metadata=rule(0.0, 100.0))
+    bias: float = field(default=0.0, metadata=rule(-100.0, 100.0))
+    quantization: float = field(default=0.0, metadata=rule(0.0, 10.0))
+    delay_s: float = field(default=0.0, metadata=rule(0.0, 10.0))
+    dropout_probability: float = field(default=0.0, metadata=rule(0.0, 1.0))
 
 
 @dataclass(frozen=True)
@@ -171,7 +168,7 @@ class Scenario:
     sensors: SensorSpec = SensorSpec()
     controller: ControllerSpec = ControllerSpec()
     #: Where the scenario was read from (for relative paths and messages); not a TOML key.
-    source: str = field(default="<defaults>", metadata={"internal": True})
+    source: str = field(default="<defaults>", metadata=INTERNAL)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as plain TOML-serialisable data (round-trips with load)."""
@@ -185,10 +182,10 @@ class Scenario:
             parts = dotted.split(".")
             for part in parts[:-1]:
                 if not isinstance(node.get(part), dict):
-                    raise ScenarioError(f"{self.source}: unknown key {dotted!r}")
+                    raise fail(ScenarioError, self.source, dotted, "unknown key")
                 node = node[part]
             if parts[-1] not in node and not _is_optional_field(Scenario, parts):
-                raise ScenarioError(f"{self.source}: unknown key {dotted!r}")
+                raise fail(ScenarioError, self.source, dotted, "unknown key")
             node[parts[-1]] = value
         return scenario_from_mapping(data, source=self.source)
 
@@ -196,8 +193,7 @@ class Scenario:
 def _is_optional_field(cls: type, parts: list[str]) -> bool:
     """Whether the dotted path names a real field (one whose default may be omitted)."""
     for i, part in enumerate(parts):
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        if part not in fields:
+        if part not in settings(cls):
             return False
         if i < len(parts) - 1:
             tp = typing.get_type_hints(cls)[part]
@@ -221,119 +217,41 @@ def _to_plain(obj: Any) -> Any:
     return obj
 
 
-def _check_number(value: Any, key: str, source: str, meta: Mapping[str, Any], want_int: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{source}: key {key!r} must be a number, got {value!r}")
-    if want_int and not isinstance(value, int):
-        raise ScenarioError(f"{source}: key {key!r} must be an integer, got {value!r}")
-    if not math.isfinite(value):
-        raise ScenarioError(f"{source}: key {key!r} must be finite, got {value!r}")
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
-        op = ">" if meta.get("lo_open") else ">="
-        raise ScenarioError(f"{source}: key {key!r} = {value!r} out of range: must be {op} {lo}")
-    if hi is not None and value > hi:
-        raise ScenarioError(f"{source}: key {key!r} = {value!r} out of range: must be <= {hi}")
-    return value
-
-
-def _coerce(tp: Any, value: Any, key: str, source: str, meta: Mapping[str, Any]) -> Any:
-    origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
-        return _coerce(args[0], value, key, source, meta)
-    if origin is Literal:
-        if value not in get_args(tp):
-            allowed = ", ".join(repr(a) for a in get_args(tp))
-            raise ScenarioError(f"{source}: key {key!r} = {value!r} is not one of {allowed}")
-        return value
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, Mapping):
-            raise ScenarioError(f"{source}: key {key!r} must be a table, got {value!r}")
-        return _build(tp, value, source, key)
-    if origin is tuple:
-        args = get_args(tp)
-        if not isinstance(value, (list, tuple)):
-            raise ScenarioError(f"{source}: key {key!r} must be an array, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(args[0], v, f"{key}[{i}]", source, meta) for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ScenarioError(f"{source}: key {key!r} must have {len(args)} entries, got {len(value)}")
-        return tuple(_coerce(a, v, f"{key}[{i}]", source, meta) for i, (a, v) in enumerate(zip(args, value)))
-    if origin is Mapping or tp is Mapping:
-        if not isinstance(value, Mapping):
-            raise ScenarioError(f"{source}: key {key!r} must be a table, got {value!r}")
-        return dict(value)
-    if tp is float:
-        return float(_check_number(value, key, source, meta, want_int=False))
-    if tp is int:
-        return int(_check_number(value, key, source, meta, want_int=True))
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{source}: key {key!r} must be true or false, got {value!r}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{source}: key {key!r} must be a string, got {value!r}")
-        return value
-    raise TypeError(f"unsupported field type {tp!r} for {key}")  # a bug here, not in the file
-
-
-def _build(cls: type, mapping: Mapping[str, Any], source: str, prefix: str) -> Any:
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
-    unknown = sorted(set(mapping) - set(fields))
-    if unknown:
-        where = f"{prefix}." if prefix else ""
-        raise ScenarioError(
-            f"{source}: unknown key {where}{unknown[0]!r}; allowed: {', '.join(sorted(fields))}"
-        )
-    kwargs = {}
-    for name, value in mapping.items():
-        key = f"{prefix}.{name}" if prefix else name
-        kwargs[name] = _coerce(hints[name], value, key, source, fields[name].metadata)
-    return cls(**kwargs)
-
-
 def scenario_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> Scenario:
     """Build and validate a :class:`Scenario` from TOML-shaped data."""
-    scenario = _build(Scenario, data, source, "")
+    scenario = build(Scenario, data, source, "", ScenarioError)
     scenario = dataclasses.replace(scenario, source=source)
     _check_consistency(scenario)
     return scenario
 
 
 def _check_consistency(s: Scenario) -> None:
+    src = s.source
     times = [t for t, _ in s.reference.steps]
     if any(b <= a for a, b in zip(times, times[1:])):
-        raise ScenarioError(f"{s.source}: key 'reference.steps' times must increase, got {times}")
+        raise fail(ScenarioError, src, "reference.steps", f"expected increasing times, got {times}")
     if any(t <= 0 for t in times):
-        raise ScenarioError(f"{s.source}: key 'reference.steps' times must be > 0 (the run starts level at "
-                            f"reference.initial_depth_m), got {times}")
+        raise fail(ScenarioError, src, "reference.steps", f"expected times > 0 (the run starts level at "
+                                                          f"reference.initial_depth_m), got {times}")
     # Controller tables are checked here too (their values when the controller is built):
     # a misspelt key must not be ignored because this run happens to fly the other controller.
     from mpc.config import MPCConfig
     from mpc.pid import PIDConfig
 
     for table, cls in (("overrides", MPCConfig), ("pid", PIDConfig)):
-        known = {f.name for f in dataclasses.fields(cls) if f.name != "source"}
-        for key in getattr(s.controller, table):
-            if key not in known:
-                raise ScenarioError(f"{s.source}: unknown key 'controller.{table}.{key}'; allowed: "
-                                    f"{', '.join(sorted(known))}")
+        check_keys(getattr(s.controller, table), settings(cls), src, f"controller.{table}", ScenarioError)
     if s.reference.initial_depth_m + s.plant.initial_depth_offset_m < 0:
-        raise ScenarioError(f"{s.source}: key 'plant.initial_depth_offset_m' puts the start above the surface "
-                            f"({s.reference.initial_depth_m} + {s.plant.initial_depth_offset_m} m < 0)")
+        raise fail(ScenarioError, src, "plant.initial_depth_offset_m",
+                   f"expected a start at or below the surface, got {s.reference.initial_depth_m} + "
+                   f"{s.plant.initial_depth_offset_m} m < 0 (puts the start above the surface)")
     from auvsim.vehicles import vehicle_names
 
     if s.plant.vehicle not in vehicle_names():
-        raise ScenarioError(f"{s.source}: key 'plant.vehicle' = {s.plant.vehicle!r} is not a shipped vehicle "
-                            f"({', '.join(vehicle_names())})")
+        raise fail(ScenarioError, src, "plant.vehicle", f"expected a shipped vehicle ({', '.join(vehicle_names())}), "
+                                                        f"got {s.plant.vehicle!r}")
     for i, (_, depth) in enumerate(s.reference.steps):
         if depth < 0:
-            raise ScenarioError(f"{s.source}: key 'reference.steps[{i}]' depth must be >= 0, got {depth}")
+            raise fail(ScenarioError, src, f"reference.steps[{i}]", f"expected a depth >= 0, got {depth}")
 
 
 def read_toml(path: Path | str, error: type[Exception], what: str) -> dict[str, Any]:
@@ -342,9 +260,9 @@ def read_toml(path: Path | str, error: type[Exception], what: str) -> dict[str, 
     try:
         return tomllib.loads(p.read_text())
     except FileNotFoundError:
-        raise error(f"{p}: {what} file not found") from None
+        raise fail(error, str(p), "", f"{what} file not found") from None
     except tomllib.TOMLDecodeError as exc:
-        raise error(f"{p}: not valid TOML: {exc}") from None
+        raise fail(error, str(p), "", f"not valid TOML: {exc}") from None
 
 
 def load_scenario(path: Path | str) -> Scenario:

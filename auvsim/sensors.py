@@ -22,6 +22,7 @@ from collections import deque
 import numpy as np
 
 from auvsim.scenario import ChannelSpec, SensorSpec
+from mpc.schema import whole_multiple
 
 
 class Channel:
@@ -33,11 +34,11 @@ class Channel:
         self.spec = spec
         self.name = name
         self._rng = rng
-        n_delay = spec.delay_s / Ts
-        self.delay_samples = int(round(n_delay))
-        if abs(n_delay - self.delay_samples) > 1e-9 * max(1.0, n_delay):
+        delay_samples = whole_multiple(spec.delay_s, Ts)
+        if delay_samples is None:
             raise ValueError(f"key 'sensors.{name}.delay_s' = {spec.delay_s} s is not a whole number of "
                              f"control samples Ts = {Ts} s")
+        self.delay_samples = delay_samples
         self._buffer: deque[float] = deque(maxlen=self.delay_samples + 1)
         self._last: float | None = None
 

@@ -33,13 +33,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from auvsim import frames
+from mpc.schema import ConfigError, rule, validate
 from auvsim.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
 from auvsim.hydrostatics import HullSections, surface_kernel
@@ -100,6 +101,13 @@ class VehicleDiverged(RuntimeError):
         self.reason = reason
 
 
+class VehicleVariantError(ConfigError, TypeError):
+    """A bad :class:`VehicleVariant` value (``VehicleVariant: key: expected ..., got ...``).
+
+    A ``ValueError`` like every configuration error, and a ``TypeError`` as the variant's
+    type errors always were, so callers that catch either keep working."""
+
+
 @dataclass(frozen=True)
 class VehicleVariant:
     """Changes applied to the loaded model (via ``mujoco.MjSpec``); ``None`` keeps the model's.
@@ -136,58 +144,26 @@ class VehicleVariant:
     """
 
     net_buoyancy_N: float | None = None
-    zgb_m: float | None = None
-    added_mass_scale: float = 1.0
-    drag_scale: float = 1.0
-    lift_scale: float = 1.0
-    plane_effectiveness: float = 1.0
-    servo_timeconst_s: float | None = None
-    servo_rate_limit_rad_s: float | None = None
-    timestep_s: float | None = None
-    gravity_mps2: float | None = None
-    integrator: str | None = None
-    mass_scale: float = 1.0
-    inertia_scale: float = 1.0
-    xg_m: float | None = None
+    zgb_m: float | None = field(default=None, metadata=rule(-0.5, 0.5))
+    added_mass_scale: float = field(default=1.0, metadata=rule(0.0))
+    drag_scale: float = field(default=1.0, metadata=rule(0.0))
+    lift_scale: float = field(default=1.0, metadata=rule(0.0))
+    plane_effectiveness: float = field(default=1.0, metadata=rule(0.0))
+    servo_timeconst_s: float | None = field(default=None, metadata=rule(0.0, lo_open=True))
+    servo_rate_limit_rad_s: float | None = field(default=None, metadata=rule(0.0, lo_open=True))
+    #: (0, MAX_TIMESTEP_S]: the servo position loop, omega_n ~ 70 rad/s, diverges beyond ~0.012 s
+    #: (models/auv_ellipsoid/README.md).
+    timestep_s: float | None = field(default=None, metadata=rule(0.0, _MAX_TIMESTEP_S, lo_open=True))
+    gravity_mps2: float | None = field(default=None, metadata=rule(0.0))
+    integrator: str | None = field(default=None, metadata=rule(choices=sorted(_INTEGRATOR_NAMES)))
+    mass_scale: float = field(default=1.0, metadata=rule(0.0, lo_open=True))
+    inertia_scale: float = field(default=1.0, metadata=rule(0.0, lo_open=True))
+    xg_m: float | None = field(default=None, metadata=rule(-0.5, 0.5))
     plane_x_m: float | None = None
     coefficients: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.coefficients, tuple) or not all(
-                isinstance(c, tuple) and len(c) == 2 and isinstance(c[0], str)
-                and not isinstance(c[1], bool) and isinstance(c[1], (int, float)) and math.isfinite(c[1])
-                for c in self.coefficients):
-            raise TypeError("VehicleVariant.coefficients must be a tuple of (dotted key, finite number) "
-                            f"pairs, got {self.coefficients!r}")
-        if self.integrator is not None and self.integrator not in _INTEGRATOR_NAMES:
-            raise ValueError(f"VehicleVariant.integrator must be one of {sorted(_INTEGRATOR_NAMES)}, "
-                             f"got {self.integrator!r}")
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if val is None or f.name in ("integrator", "coefficients"):
-                continue
-            if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise TypeError(f"VehicleVariant.{f.name} must be a number, got {val!r}")
-            if not math.isfinite(val):
-                raise ValueError(f"VehicleVariant.{f.name} must be finite, got {val}")
-        for name in ("added_mass_scale", "drag_scale", "lift_scale", "plane_effectiveness",
-                     "gravity_mps2"):
-            val = getattr(self, name)
-            if val is not None and val < 0.0:
-                raise ValueError(f"VehicleVariant.{name} must be >= 0, got {val}")
-        for name in ("servo_timeconst_s", "servo_rate_limit_rad_s", "mass_scale", "inertia_scale"):
-            val = getattr(self, name)
-            if val is not None and val <= 0.0:
-                raise ValueError(f"VehicleVariant.{name} must be > 0, got {val}")
-        if self.timestep_s is not None and not (0.0 < self.timestep_s <= _MAX_TIMESTEP_S):
-            raise ValueError(f"VehicleVariant.timestep_s must be in (0, {_MAX_TIMESTEP_S}] s (the "
-                             "servo position loop, omega_n ~ 70 rad/s, diverges beyond ~0.012 s; "
-                             "models/auv_ellipsoid/README.md), got "
-                             f"{self.timestep_s}")
-        for name in ("zgb_m", "xg_m"):
-            val = getattr(self, name)
-            if val is not None and abs(val) > 0.5:
-                raise ValueError(f"VehicleVariant.{name} must be within +-0.5 m, got {val}")
+        validate(self, "VehicleVariant", VehicleVariantError)
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,8 @@ from typing import Any, Mapping, Union
 
 import numpy as np
 
+from .schema import INTERNAL, ConfigError, check_keys, check_table, fail, label, rule, settings, validate
+
 __all__ = ["MPCConfig", "ESTIMATORS", "BACKEND_NAMES", "SLACK_WEIGHT_RULES", "load_controller_configs"]
 
 Array = Union[float, tuple]  # scalar, (n,) tuple, or (p, n) tuple of tuples
@@ -76,30 +78,10 @@ _CHANNEL_VECTORS: dict[str, str] = {
 }
 
 
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
-
-
-def _freeze(name: str, value: Any) -> Array:
-    """Scalar -> float; 1-D -> tuple[float]; 2-D -> tuple[tuple[float]]; else ValueError."""
-    if _is_number(value):
-        return float(value)
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, a list of numbers or a list of lists, "
-                         f"got {value!r}") from None
-    if arr.ndim == 0:
-        return float(arr)
-    if arr.ndim == 1:
-        if arr.size == 0:
-            raise ValueError(f"{name}: empty sequence")
-        return tuple(float(v) for v in arr)
-    if arr.ndim == 2:
-        if arr.size == 0:
-            raise ValueError(f"{name}: empty array")
-        return tuple(tuple(float(v) for v in row) for row in arr)
-    raise ValueError(f"{name}: expected at most 2 dimensions (p, n), got shape {arr.shape}")
+_WEIGHT = rule(0.0, shape="profile")                 # finite, >= 0
+_BOUND = rule(shape="profile", finite=False)         # +-inf = no bound (sides checked below)
+_ECR = rule(0.0, shape="profile")                    # finite, >= 0 (0 = hard)
+_STD = rule(0.0, lo_open=True, shape="vector")       # finite, > 0
 
 
 @dataclass(frozen=True)
@@ -152,228 +134,116 @@ class MPCConfig:
             matches a dense exact solve to ~1e-12 in closed loop when polishing succeeds.
     """
 
-    Ts: float
-    p: int = 10
-    m: int | tuple[int, ...] = 2
-    y_weights: Array = 1.0
-    du_weights: Array = 0.1
-    u_weights: Array = 0.0
-    u_target: Array = 0.0
-    u_min: Array = -math.inf
-    u_max: Array = math.inf
-    u_min_ecr: Array = 0.0
-    u_max_ecr: Array = 0.0
-    rate_min: Array = -math.inf
-    rate_max: Array = math.inf
-    rate_min_ecr: Array = 0.0
-    rate_max_ecr: Array = 0.0
-    y_min: Array = -math.inf
-    y_max: Array = math.inf
-    y_min_ecr: Array = 1.0
-    y_max_ecr: Array = 1.0
-    rho_eps: float | None = None
-    slack_weight: str = "paper"
-    slack_linear_weight: float = 0.0
-    y_bound_start: int = 1
-    backend: str = "daqp"
+    Ts: float = field(metadata=rule(0.0, lo_open=True))
+    p: int = field(default=10, metadata=rule(1))
+    m: int | tuple[int, ...] = field(default=2, metadata=rule(1))
+    y_weights: Array = field(default=1.0, metadata=_WEIGHT)
+    du_weights: Array = field(default=0.1, metadata=_WEIGHT)
+    u_weights: Array = field(default=0.0, metadata=_WEIGHT)
+    u_target: Array = field(default=0.0, metadata=rule(shape="profile"))
+    u_min: Array = field(default=-math.inf, metadata=_BOUND)
+    u_max: Array = field(default=math.inf, metadata=_BOUND)
+    u_min_ecr: Array = field(default=0.0, metadata=_ECR)
+    u_max_ecr: Array = field(default=0.0, metadata=_ECR)
+    rate_min: Array = field(default=-math.inf, metadata=_BOUND)
+    rate_max: Array = field(default=math.inf, metadata=_BOUND)
+    rate_min_ecr: Array = field(default=0.0, metadata=_ECR)
+    rate_max_ecr: Array = field(default=0.0, metadata=_ECR)
+    y_min: Array = field(default=-math.inf, metadata=_BOUND)
+    y_max: Array = field(default=math.inf, metadata=_BOUND)
+    y_min_ecr: Array = field(default=1.0, metadata=_ECR)
+    y_max_ecr: Array = field(default=1.0, metadata=_ECR)
+    rho_eps: float | None = field(default=None, metadata=rule(1e-8))
+    slack_weight: str = field(default="paper", metadata=rule(choices=SLACK_WEIGHT_RULES))
+    slack_linear_weight: float = field(default=0.0, metadata=rule(0.0))
+    y_bound_start: int = field(default=1, metadata=rule(1))
+    backend: str = field(default="daqp", metadata=rule(choices=BACKEND_NAMES))
     reference_preview: bool = False
     disturbance_preview: bool = False
-    estimator: str = "kalman"
-    kalman_measurement_std: Array = 1.0
-    kalman_disturbance_std: Array | None = None
-    kalman_input_noise_std: Array = 1.0
-    kalman_input_disturbance_std: Array = 0.0
-    qp_eps_abs: float = 3e-4
-    qp_eps_rel: float = 3e-4
-    qp_max_iter: int = 1000  # then the exact solver takes over (QPStatus.SOLVED_EXACT_FALLBACK)
+    estimator: str = field(default="kalman", metadata=rule(choices=ESTIMATORS))
+    kalman_measurement_std: Array = field(default=1.0, metadata=_STD)
+    kalman_disturbance_std: Array | None = field(default=None, metadata=_STD)
+    kalman_input_noise_std: Array = field(default=1.0, metadata=_STD)
+    kalman_input_disturbance_std: Array = field(default=0.0, metadata=rule(0.0, shape="vector"))
+    qp_eps_abs: float = field(default=3e-4, metadata=rule(0.0))
+    qp_eps_rel: float = field(default=3e-4, metadata=rule(0.0))
+    # then the exact solver takes over (QPStatus.SOLVED_EXACT_FALLBACK)
+    qp_max_iter: int = field(default=1000, metadata=rule(1, 2**31 - 1))
     qp_polishing: bool = True
-    qp_check_termination: int = 5
-    qp_adaptive_rho_interval: int = 25
-    qp_eps_infeasible: float = 1e-7
-    qp_time_limit_s: float = 0.0
+    qp_check_termination: int = field(default=5, metadata=rule(1, 2**31 - 1))
+    qp_adaptive_rho_interval: int = field(default=25, metadata=rule(0, 10**6))  # 0 = OSQP's choice
+    qp_eps_infeasible: float = field(default=1e-7, metadata=rule(0.0))
+    qp_time_limit_s: float = field(default=0.0, metadata=rule(0.0))
     # Not a setting: where the values came from, for error messages.
-    source: str = field(default="<code>", compare=False, repr=False)
+    source: str = field(default="<code>", compare=False, repr=False, metadata=INTERNAL)
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
-        src = self.source
-        where = "" if src == "<code>" else f" (in {src})"
+        where = label(self.source, MPCConfig)
+        validate(self, where)  # each field on its own: type, range, shape (mpc.schema)
 
-        def err(name: str, msg: str) -> ValueError:
-            return ValueError(f"{name}: {msg}{where}")
+        def err(name: str, msg: str) -> ConfigError:
+            return fail(ConfigError, where, name, msg)
 
-        def set_(name: str, value: Any) -> None:
-            object.__setattr__(self, name, value)
-
-        # Ts
-        if not _is_number(self.Ts) or not math.isfinite(float(self.Ts)) or float(self.Ts) <= 0:
-            raise err("Ts", f"must be a finite number > 0 (s), got {self.Ts!r}")
-        set_("Ts", float(self.Ts))
-        # p
-        if not isinstance(self.p, (int, np.integer)) or isinstance(self.p, (bool, np.bool_)):
-            raise err("p", f"must be an integer, got {self.p!r}")
-        if self.p < 1:
-            raise err("p", f"must be >= 1, got {self.p}")
-        set_("p", int(self.p))
         p = self.p
-        # m
-        m = self.m
-        if isinstance(m, (int, np.integer)) and not isinstance(m, (bool, np.bool_)):
-            if m < 1:
-                raise err("m", f"must be >= 1, got {m}")
-            if m > p:
-                raise err("m", f"control horizon m = {m} exceeds the prediction horizon p = {p}")
-            set_("m", int(m))
-        elif isinstance(m, (list, tuple, np.ndarray)):
-            blocks = list(m)
-            if not blocks:
-                raise err("m", "blocking vector is empty")
-            for b in blocks:
-                if not isinstance(b, (int, np.integer)) or isinstance(b, (bool, np.bool_)) or b < 1:
-                    raise err("m", f"blocking vector entries must be integers >= 1, got {m!r}")
-            if sum(blocks) != p:
-                raise err("m", f"blocking vector {tuple(blocks)} sums to {sum(blocks)}, "
-                               f"must sum to p = {p}")
-            set_("m", tuple(int(b) for b in blocks))
-        else:
-            raise err("m", f"must be an int or a list of block lengths, got {m!r}")
-
-        # profiles
-        for name in _PROFILES:
-            v = _freeze(name, getattr(self, name))
-            arr = np.asarray(v, dtype=float)
-            if np.any(np.isnan(arr)):
-                raise err(name, "contains NaN")
-            if arr.ndim == 2 and arr.shape[0] != p:
-                raise err(name, f"per-step array must have p = {p} rows, got shape {arr.shape}")
-            set_(name, v)
-        for name in _CHANNEL_VECTORS:
-            if name == "kalman_input_disturbance_std":
-                continue  # may be 0 (no input disturbance), checked below
-            if name == "kalman_disturbance_std" and self.kalman_disturbance_std is None:
-                continue  # None: the toolbox default, Ts per sample
-            v = _freeze(name, getattr(self, name))
-            arr = np.asarray(v, dtype=float)
-            if arr.ndim > 1:
-                raise err(name, f"must be a scalar or a per-channel list, got shape {arr.shape}")
-            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise err(name, f"must be finite and > 0, got {v!r}")
-            set_(name, v)
-
-        v = _freeze("kalman_input_disturbance_std", self.kalman_input_disturbance_std)
-        arr = np.asarray(v, dtype=float)
-        if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-            raise err("kalman_input_disturbance_std", f"must be a finite scalar or per-input list >= 0, got {v!r}")
-        set_("kalman_input_disturbance_std", v)
-
-        for name in (*_WEIGHTS, "u_target"):
-            arr = np.asarray(getattr(self, name))
-            if not np.all(np.isfinite(arr)):
-                raise err(name, "must be finite (NaN/inf not allowed)")
-        for name in _WEIGHTS:
-            if np.any(np.asarray(getattr(self, name)) < 0):
-                raise err(name, "weights must be >= 0")
-        for name in ("u_min_ecr", "u_max_ecr", "rate_min_ecr", "rate_max_ecr",
-                     "y_min_ecr", "y_max_ecr"):
-            arr = np.asarray(getattr(self, name))
-            if not np.all(np.isfinite(arr)):
-                raise err(name, "ECR must be finite (NaN/inf not allowed)")
-            if np.any(arr < 0):
-                raise err(name, "ECR must be >= 0 (0 = hard)")
+        if isinstance(self.m, int):
+            if self.m > p:
+                raise err("m", f"expected a control horizon <= p = {p}, got {self.m}")
+        elif sum(self.m) != p:
+            raise err("m", f"expected a blocking vector summing to p = {p}, got {self.m} (sum {sum(self.m)})")
+        if self.y_bound_start > p:
+            raise err("y_bound_start", f"expected an integer in [1, p = {p}], got {self.y_bound_start}")
+        shapes = {name: np.shape(getattr(self, name)) for name in _PROFILES}
+        for name, shape in shapes.items():
+            if len(shape) == 2 and shape[0] != p:
+                raise err(name, f"expected a per-step array of p = {p} rows, got shape {shape}")
+        for name in _PROFILES:  # bounds and their ECRs must have matching channel counts
+            if name.endswith("_ecr"):
+                bound = name[: -len("_ecr")]
+                try:
+                    np.broadcast_shapes(shapes[bound], shapes[name])
+                except ValueError:
+                    raise err(name, f"expected the shape of {bound} {shapes[bound]}, got {shapes[name]}") from None
         for lo, hi in (("u_min", "u_max"), ("rate_min", "rate_max"), ("y_min", "y_max")):
             a, b = np.asarray(getattr(self, lo)), np.asarray(getattr(self, hi))
             if np.any(a == math.inf):
-                raise err(lo, "lower bound cannot be +inf")
+                raise err(lo, f"expected a lower bound below +inf, got {getattr(self, lo)!r}")
             if np.any(b == -math.inf):
-                raise err(hi, "upper bound cannot be -inf")
+                raise err(hi, f"expected an upper bound above -inf, got {getattr(self, hi)!r}")
             try:
                 shape = np.broadcast_shapes(a.shape, b.shape)
             except ValueError:
-                raise err(hi, f"shape {b.shape} does not match {lo} shape {a.shape}") from None
-            bad = np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape))
-            if bad:
-                raise err(lo, f"{lo} > {hi} somewhere ({getattr(self, lo)!r} > {getattr(self, hi)!r})")
+                raise err(hi, f"expected the shape of {lo} {a.shape}, got {b.shape}") from None
+            if np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape)):
+                raise err(lo, f"expected {lo} <= {hi} = {getattr(self, hi)!r}, got {getattr(self, lo)!r}")
         # The input target must be reachable: outside a hard input bound the u_weights term
         # pulls every plan against that bound for ever.
-        ut = np.asarray(self.u_target, dtype=float)
+        ut = np.asarray(self.u_target)
         for bnd, ecr, sign in (("u_min", "u_min_ecr", -1.0), ("u_max", "u_max_ecr", 1.0)):
             b, e = np.asarray(getattr(self, bnd)), np.asarray(getattr(self, ecr))
             try:
                 shape = np.broadcast_shapes(ut.shape, b.shape, e.shape)
             except ValueError:
-                raise err("u_target", f"shape {ut.shape} does not match {bnd}'s shape {b.shape}") from None
+                raise err("u_target", f"expected the shape of {bnd} {b.shape}, got {ut.shape}") from None
             utb, bb, eb = (np.broadcast_to(a, shape) for a in (ut, b, e))
-            outside = (eb == 0) & (sign * (utb - bb) > 0)
-            if np.any(outside):
-                raise err("u_target", f"{self.u_target!r} lies outside the hard bound {bnd} = "
-                                      f"{getattr(self, bnd)!r} (ECR 0)")
+            if np.any((eb == 0) & (sign * (utb - bb) > 0)):
+                raise err("u_target", f"expected a target inside the hard input bounds, got {self.u_target!r}: "
+                                      f"outside the hard bound {bnd} = {getattr(self, bnd)!r} (ECR 0)")
         # Moves after the control horizon (and within blocks) are zero, so du = 0 must be allowed.
         if np.any(np.asarray(self.rate_min) > 0):
-            raise err("rate_min", "must be <= 0: moves after the control horizon are zero")
+            raise err("rate_min", f"expected <= 0 (moves after the control horizon are zero), got {self.rate_min!r}")
         if np.any(np.asarray(self.rate_max) < 0):
-            raise err("rate_max", "must be >= 0: moves after the control horizon are zero")
-
-        if self.rho_eps is not None:
-            if not _is_number(self.rho_eps) or not math.isfinite(float(self.rho_eps)) \
-                    or float(self.rho_eps) < 1e-8:
-                raise err("rho_eps", f"must be a finite number >= 1e-8 or None, got {self.rho_eps!r}")
-            set_("rho_eps", float(self.rho_eps))
-        if self.slack_weight not in SLACK_WEIGHT_RULES:
-            raise err("slack_weight", f"must be one of {SLACK_WEIGHT_RULES}, got {self.slack_weight!r}")
-        v = self.slack_linear_weight
-        if not _is_number(v) or not math.isfinite(float(v)) or float(v) < 0:
-            raise err("slack_linear_weight", f"must be a finite number >= 0, got {v!r}")
-        set_("slack_linear_weight", float(v))
-        v = self.y_bound_start
-        if not isinstance(v, (int, np.integer)) or isinstance(v, (bool, np.bool_)) or not 1 <= v <= p:
-            raise err("y_bound_start", f"must be an integer in [1, p = {p}], got {v!r}")
-        set_("y_bound_start", int(v))
-        if self.backend not in BACKEND_NAMES:
-            raise err("backend", f"must be one of {BACKEND_NAMES}, got {self.backend!r}")
-        for name in ("reference_preview", "disturbance_preview", "qp_polishing"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise err(name, f"must be true or false, got {getattr(self, name)!r}")
-            set_(name, bool(getattr(self, name)))
-        if self.estimator not in ESTIMATORS:
-            raise err("estimator", f"must be one of {ESTIMATORS}, got {self.estimator!r}")
-        for name in ("qp_eps_abs", "qp_eps_rel", "qp_eps_infeasible"):
-            v = getattr(self, name)
-            if not _is_number(v) or not math.isfinite(float(v)) or float(v) < 0:
-                raise err(name, f"must be a finite number >= 0, got {v!r}")
-            set_(name, float(v))
-        if not _is_number(self.qp_time_limit_s) or not math.isfinite(float(self.qp_time_limit_s)) \
-                or float(self.qp_time_limit_s) < 0:
-            raise err("qp_time_limit_s", f"must be a finite number >= 0, got {self.qp_time_limit_s!r}")
-        set_("qp_time_limit_s", float(self.qp_time_limit_s))
-        for name in ("qp_max_iter", "qp_check_termination"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not 1 <= v <= 2**31 - 1:
-                raise err(name, f"must be an integer in [1, 2^31 - 1], got {v!r}")
-            set_(name, int(v))
-        v = self.qp_adaptive_rho_interval
-        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not 0 <= v <= 10**6:
-            raise err("qp_adaptive_rho_interval", f"must be an integer in [0, 1e6] (0 = OSQP's choice), got {v!r}")
-        set_("qp_adaptive_rho_interval", int(v))
+            raise err("rate_max", f"expected >= 0 (moves after the control horizon are zero), got {self.rate_max!r}")
         if self.qp_eps_abs == 0.0 and self.qp_eps_rel == 0.0:
-            raise err("qp_eps_abs", "qp_eps_abs and qp_eps_rel cannot both be 0 (OSQP could never stop)")
-        for name in _PROFILES:  # bounds and their ECRs must have matching channel counts
-            if name.endswith("_ecr"):
-                bound = name[: -len("_ecr")]
-                a, b = np.shape(getattr(self, bound)), np.shape(getattr(self, name))
-                try:
-                    np.broadcast_shapes(a, b)
-                except ValueError:
-                    raise err(name, f"shape {b} does not match {bound}'s shape {a}") from None
-
+            raise err("qp_eps_abs", "expected qp_eps_abs or qp_eps_rel > 0 (OSQP could never stop), got both 0")
         # A hard output bound is allowed, but may make the QP infeasible (paper, sec. 3.1).
         for bnd, ecr in (("y_min", "y_min_ecr"), ("y_max", "y_max_ecr")):
-            b = np.broadcast_to(np.asarray(getattr(self, bnd)), np.broadcast_shapes(
-                np.shape(getattr(self, bnd)), np.shape(getattr(self, ecr))))
-            e = np.broadcast_to(np.asarray(getattr(self, ecr)), b.shape)
+            shape = np.broadcast_shapes(shapes[bnd], shapes[ecr])
+            b = np.broadcast_to(np.asarray(getattr(self, bnd)), shape)
+            e = np.broadcast_to(np.asarray(getattr(self, ecr)), shape)
             if np.any(np.isfinite(b) & (e == 0)):
-                warnings.warn(f"{ecr}: a hard output bound ({bnd}, ECR 0) may make the QP "
-                              f"infeasible under disturbances or model mismatch{where}",
-                              UserWarning, stacklevel=3)
+                warnings.warn(f"{where}: {ecr}: a hard output bound ({bnd}, ECR 0) may make the QP "
+                              f"infeasible under disturbances or model mismatch", UserWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -455,75 +325,17 @@ class MPCConfig:
         Unknown key, wrong type, out-of-range, NaN or inf values raise ValueError naming the
         key and ``source``.
         """
-        if not isinstance(d, Mapping):
-            raise ValueError(f"{source}: expected a table of MPC settings, got {type(d).__name__}")
-        known = {f.name: f for f in fields(cls) if f.name != "source"}
-        kwargs: dict[str, Any] = {}
-        for key, val in d.items():
-            if key not in known:
-                raise ValueError(f"{key}: unknown MPC setting (in {source}); known: "
-                                 f"{', '.join(sorted(known))}")
-            _check_type(key, val, source)
-            if key in ("rho_eps", "kalman_disturbance_std") and isinstance(val, str) and val == "default":
-                val = None
-            if isinstance(val, list) and key == "m":
-                val = tuple(val)
-            kwargs[key] = val
-        if "Ts" not in kwargs:
-            raise ValueError(f"Ts: required setting missing (in {source})")
+        check_table(d, "", source)
+        check_keys(d, settings(cls), source, what="MPC setting")
+        if "Ts" not in d:
+            raise fail(ConfigError, source, "Ts", "required setting missing")
+        # "default" spells the toolbox default (None) in a file, where None cannot be written.
+        kwargs = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
         return cls(**kwargs, source=source)
 
 
-_BOOL_KEYS = {"reference_preview", "disturbance_preview", "qp_polishing"}
-_INT_KEYS = {"p", "qp_max_iter", "qp_check_termination", "qp_adaptive_rho_interval", "y_bound_start"}
-_NUMBER_KEYS = {"Ts", "qp_eps_abs", "qp_eps_rel", "qp_eps_infeasible", "qp_time_limit_s",
-                "slack_linear_weight"}
-_STRING_KEYS = {"estimator", "slack_weight", "backend"}
-
-
-def _check_type(key: str, val: Any, source: str) -> None:
-    def bad(expected: str) -> ValueError:
-        return ValueError(f"{key}: expected {expected}, got {val!r} "
-                          f"({type(val).__name__}) (in {source})")
-
-    if key in _BOOL_KEYS:
-        if not isinstance(val, bool):
-            raise bad("true or false")
-    elif key in _INT_KEYS:
-        if not isinstance(val, int) or isinstance(val, bool):
-            raise bad("an integer")
-    elif key in _NUMBER_KEYS:
-        if not _is_number(val):
-            raise bad("a number")
-        if not math.isfinite(float(val)):
-            raise bad("a finite number")
-    elif key == "m":
-        if isinstance(val, bool) or not (isinstance(val, int) or (
-                isinstance(val, (list, tuple)) and all(isinstance(b, int) and not isinstance(b, bool)
-                                                       for b in val))):
-            raise bad("an integer or a list of integers (blocking vector)")
-    elif key in _STRING_KEYS:
-        if not isinstance(val, str):
-            raise bad("a string")
-    elif key == "rho_eps":
-        if not (_is_number(val) or val == "default"):
-            raise bad('a number or "default"')
-    elif key == "kalman_disturbance_std" and val == "default":
-        pass
-    else:  # profiles / channel vectors: number or (nested) list of numbers
-        def ok(x: Any, depth: int) -> bool:
-            if _is_number(x):
-                return True
-            return depth < 2 and isinstance(x, (list, tuple)) and len(x) > 0 and \
-                all(ok(e, depth + 1) for e in x)
-        if not ok(val, 0):
-            raise bad("a number, a list of numbers, or a list of lists (p, n)")
-        arr = np.asarray(val, dtype=float) if not isinstance(val, (list, tuple)) or \
-            len({len(r) if isinstance(r, (list, tuple)) else -1 for r in val}) == 1 else None
-        if arr is None or arr.dtype == object:
-            raise bad("a rectangular list")
-        if np.any(np.isnan(arr)):
-            raise bad("numbers without NaN")
+#: Settings whose default (None) a file writes as the string "default".
+_DEFAULTABLE = ("rho_eps", "kalman_disturbance_std")
 
 
 def load_controller_configs(path: str, text: str | None = None) -> dict[str, MPCConfig]:
@@ -557,26 +369,25 @@ def _read_controller_tables(path: str, text: str | None, seen: tuple[str, ...]
         else:
             doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
-    unknown = set(doc) - {"mpc", "constraints", "base"}
-    if unknown:
-        raise ValueError(f"{sorted(unknown)[0]}: unknown table (in {path}); expected [mpc] "
-                         f"and [constraints] (and an optional base = \"file.toml\")")
+        raise fail(ConfigError, path, "", f"not valid TOML ({exc})") from None
+    check_keys(doc, ("mpc", "constraints", "base"), path, what="table ([mpc], [constraints] and an optional "
+                                                              "base = \"file.toml\")")
     mpc_t, cons_t = {}, {}
     if "base" in doc:
         if not isinstance(doc["base"], str):
-            raise ValueError(f"base: expected a file name, got {doc['base']!r} (in {path})")
+            raise fail(ConfigError, path, "base", f"expected a file name, got {doc['base']!r}")
         base_path = os.path.join(os.path.dirname(os.path.abspath(path)), doc["base"])
         if os.path.abspath(base_path) in seen or os.path.abspath(base_path) == os.path.abspath(path):
-            raise ValueError(f"base: {doc['base']!r} makes a cycle of base files (in {path})")
+            raise fail(ConfigError, path, "base", f"expected a file that is not its own base, got {doc['base']!r}, "
+                                                  "which makes a cycle of base files")
         if not os.path.exists(base_path):
-            raise ValueError(f"base: no file {base_path} (in {path})")
+            raise fail(ConfigError, path, "base", f"no file {base_path}")
         mpc_t, cons_t = _read_controller_tables(base_path, None, seen + (os.path.abspath(path),))
     elif "mpc" not in doc:
-        raise ValueError(f"mpc: table missing (in {path})")
+        raise fail(ConfigError, path, "mpc", "expected a table of MPC settings, got none (the table is required)")
     for name, table in (("mpc", mpc_t), ("constraints", cons_t)):
         t = doc.get(name, {})
         if not isinstance(t, dict):
-            raise ValueError(f"{name}: expected a table (in {path})")
+            raise fail(ConfigError, path, name, f"expected a table, got {t!r}")
         table.update(t)
     return mpc_t, cons_t

@@ -56,9 +56,13 @@ from typing import Any
 import numpy as np
 
 from .model import LinearModel
+from .schema import INTERNAL, check_keys, check_table, label, rule, settings, validate
 from .types import ControlStep, QPStatus
 
 __all__ = ["PIDConfig", "CascadedPID"]
+
+_GAIN = rule(0.0)  # a gain or filter time constant: finite, >= 0
+_LIMIT = rule(0.0, lo_open=True)  # a limit: finite, > 0
 
 
 @dataclass(frozen=True)
@@ -103,59 +107,30 @@ class PIDConfig:
         source: where the values came from (error messages only; not a setting).
     """
 
-    Ts: float = 0.2
-    p: int = 1
-    kp_depth: float = 0.1
-    ki_depth: float = 0.004
-    kd_depth: float = 0.0
-    depth_rate_filter_s: float = 1.0
-    integrator_band_m: float = 1.0
-    pitch_limit_rad: float = 0.3
-    kp_pitch: float = 0.3
-    ki_pitch: float = 0.0
-    kd_pitch: float = 0.1
-    pitch_rate_filter_s: float = 0.1
-    delta_limit_rad: float = 0.4
-    delta_rate_limit_rad_s: float = 0.5
-    source: str = field(default="<code>", compare=False, repr=False)
+    Ts: float = field(default=0.2, metadata=rule(0.0, 10.0, lo_open=True))
+    p: int = field(default=1, metadata=rule(choices=(1,)))  # the PID uses one sample of preview
+    kp_depth: float = field(default=0.1, metadata=_GAIN)
+    ki_depth: float = field(default=0.004, metadata=_GAIN)
+    kd_depth: float = field(default=0.0, metadata=_GAIN)
+    depth_rate_filter_s: float = field(default=1.0, metadata=_GAIN)
+    integrator_band_m: float = field(default=1.0, metadata=rule(0.0, lo_open=True, finite=False))
+    pitch_limit_rad: float = field(default=0.3, metadata=_LIMIT)
+    kp_pitch: float = field(default=0.3, metadata=_GAIN)
+    ki_pitch: float = field(default=0.0, metadata=_GAIN)
+    kd_pitch: float = field(default=0.1, metadata=_GAIN)
+    pitch_rate_filter_s: float = field(default=0.1, metadata=_GAIN)
+    delta_limit_rad: float = field(default=0.4, metadata=_LIMIT)
+    delta_rate_limit_rad_s: float = field(default=0.5, metadata=rule(0.0, lo_open=True, finite=False))
+    source: str = field(default="<code>", compare=False, repr=False, metadata=INTERNAL)
 
     def __post_init__(self) -> None:
-        where = self.source
-        for f in fields(self):
-            if f.name == "source":
-                continue
-            v = getattr(self, f.name)
-            if f.name == "p":
-                if not isinstance(v, int) or isinstance(v, bool) or v != 1:
-                    raise ValueError(f"{where}: key 'p' must be 1 (the PID uses one sample of preview), got {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"{where}: key {f.name!r} must be a number, got {v!r}")
-            v = float(v)
-            if math.isnan(v):
-                raise ValueError(f"{where}: key {f.name!r} must not be NaN")
-            may_be_inf = f.name in ("integrator_band_m", "delta_rate_limit_rad_s")
-            if math.isinf(v) and not (may_be_inf and v > 0):
-                raise ValueError(f"{where}: key {f.name!r} must be finite, got {v!r}")
-            positive = f.name in ("Ts", "pitch_limit_rad", "delta_limit_rad", "delta_rate_limit_rad_s",
-                                  "integrator_band_m")
-            if positive and v <= 0:
-                raise ValueError(f"{where}: key {f.name!r} = {v!r} out of range: must be > 0")
-            if not positive and v < 0:
-                raise ValueError(f"{where}: key {f.name!r} = {v!r} out of range: must be >= 0")
-            object.__setattr__(self, f.name, v)
-        if self.Ts > 10.0:
-            raise ValueError(f"{where}: key 'Ts' = {self.Ts!r} out of range: must be <= 10 s")
+        validate(self, label(self.source, PIDConfig))
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any], source: str = "<mapping>") -> "PIDConfig":
         """A validated config from a TOML table; unknown keys and bad values name key and source."""
-        if not isinstance(mapping, Mapping):
-            raise ValueError(f"{source}: expected a table of PID settings, got {type(mapping).__name__}")
-        known = [f.name for f in fields(cls) if f.name != "source"]
-        for key in mapping:
-            if key not in known:
-                raise ValueError(f"{source}: unknown key {key!r}; allowed: {', '.join(sorted(known))}")
+        check_table(mapping, "", source)
+        check_keys(mapping, settings(cls), source)
         return cls(**dict(mapping), source=source)
 
     def to_mapping(self) -> dict[str, Any]:

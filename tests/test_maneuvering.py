@@ -320,7 +320,7 @@ def test_scenario_vehicle_key(tmp_path) -> None:
     s = Scenario().with_values({"plant.vehicle": "remus100", "plant.speed_mps": 1.5})
     plant = MujocoPlant.from_scenario(s)
     assert plant.vehicle.name == "remus100"
-    with pytest.raises(ScenarioError, match=r"'plant.vehicle' = 'nope'"):
+    with pytest.raises(ScenarioError, match=r"plant\.vehicle: expected a shipped vehicle .*got 'nope'"):
         Scenario().with_values({"plant.vehicle": "nope"})
 
 

@@ -133,7 +133,7 @@ def test_broadcasting_of_weights() -> None:
 ])
 def test_bad_configuration_names_the_parameter(kwargs: dict, name: str) -> None:
     args = {"Ts": 0.1, **kwargs}
-    with pytest.raises(ValueError, match=rf"^{name}:"):
+    with pytest.raises(ValueError, match=rf"^MPCConfig: {name}: expected "):
         MPCConfig(**args)
 
 
@@ -171,7 +171,7 @@ def test_from_mapping_errors_name_key_and_source() -> None:
         ({"p": 10}, "Ts"),
     ]
     for d, key in cases:
-        with pytest.raises(ValueError, match=rf"^{key}:.*x\.toml"):
+        with pytest.raises(ValueError, match=rf"^x\.toml: {key}: "):
             MPCConfig.from_mapping(d, source="x.toml")
 
 
@@ -197,7 +197,7 @@ def test_controller_toml_unknown_table_or_key_is_an_error(tmp_path: Path) -> Non
     text = CONTROLLER_TOML.read_text()
     bad = tmp_path / "c.toml"
     bad.write_text(text.replace("\n[constraints]\n", "\n[constraints]\nu_mx = 0.3\n"))
-    with pytest.raises(ValueError, match=r"^u_mx:.*c\.toml"):
+    with pytest.raises(ValueError, match=r"^\S*c\.toml \[mpc\]\+\[constraints\]: u_mx: unknown MPC setting"):
         load_controller_configs(str(bad))
     bad.write_text(text + "\n[estimatr]\nx = 1\n")
     with pytest.raises(ValueError, match="estimatr"):

@@ -58,7 +58,7 @@ def _bad_inputs(tmp: Path) -> list[tuple[str, list[str], str]]:
     (d / "ctrl.toml").write_bytes(b"[mpc]\nTs = 0.2 # \xff\xfe\n")
     p = _setup(d, controller="ctrl.toml")
     cases.append(("controller_file_not_utf8", ["--config", str(p), "--out", str(d / "out")], "UTF-8"))
-    case("duration_not_whole_samples", "not a whole number", duration=8.1)
+    case("duration_not_whole_samples", "run.duration_s: expected a whole number", duration=8.1)
     case("physics_step_does_not_divide_Ts", "physics_dt_s",
          study=GOOD.replace('plants = ["paper"]', 'plants = ["mujoco"]'), run_extra="physics_dt_s = 0.003")
     case("grid_invalid_only_jointly", "above the surface", study=GOOD.replace(

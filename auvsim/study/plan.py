@@ -117,6 +117,7 @@ from typing import Any, Literal
 import numpy as np
 
 from auvsim.scenario import Scenario, ScenarioError, scenario_from_mapping
+from mpc.schema import ConfigError, Rule, check_integer, check_keys, check_number, check_table, fail, whole_multiple
 
 PLANT_KINDS: tuple[str, ...] = ("paper", "linearized", "mujoco")
 CONTROLLER_KINDS: tuple[str, ...] = ("mpc", "mpc_unconstrained", "pid")
@@ -168,7 +169,7 @@ _RANDOM_PREFIXES: tuple[str, ...] = ("sensors", "disturbance")
 _KIND_KEYS = {"plant.kind": "plants", "controller.kind": "controllers"}
 
 
-class StudyError(ValueError):
+class StudyError(ConfigError):
     """A study file value is missing, unknown, of the wrong type or out of range, or the plan
     it describes cannot be flown (found at load, before any run)."""
 
@@ -352,51 +353,34 @@ class Study:
 
 # --------------------------------------------------------------------------- loading
 def _err(source: str, key: str, msg: str) -> StudyError:
-    return StudyError(f"{source}: key {key!r} {msg}")
+    return fail(StudyError, source, key, msg)
 
 
 def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], source: str, prefix: str) -> None:
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        where = f"{prefix}." if prefix else ""
-        raise StudyError(f"{source}: unknown key {where}{unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+    check_keys(table, allowed, source, prefix, StudyError)
 
 
 def _table(value: Any, source: str, key: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _err(source, key, f"must be a table, got {value!r}")
-    return value
+    return check_table(value, key, source, StudyError)
 
 
 def _number(value: Any, source: str, key: str, lo: float | None = None, hi: float | None = None,
             lo_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _err(source, key, f"must be a finite number, got {value!r}")
-    if lo is not None and (value < lo or (lo_open and value == lo)):
-        raise _err(source, key, f"= {value!r} out of range: must be {'>' if lo_open else '>='} {lo}")
-    if hi is not None and value > hi:
-        raise _err(source, key, f"= {value!r} out of range: must be <= {hi}")
-    return float(value)
+    return check_number(value, key, source, Rule(lo, hi, lo_open), StudyError)
 
 
 def _integer(value: Any, source: str, key: str, lo: int | None = None, hi: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise _err(source, key, f"must be an integer, got {value!r}")
-    if lo is not None and value < lo:
-        raise _err(source, key, f"= {value!r} out of range: must be >= {lo}")
-    if hi is not None and value > hi:
-        raise _err(source, key, f"= {value!r} out of range: must be <= {hi}")
-    return value
+    return check_integer(value, key, source, lo, hi, StudyError)
 
 
 def _kinds(value: Any, allowed: tuple[str, ...], source: str, key: str) -> tuple[str, ...]:
     if not isinstance(value, list) or not value:
-        raise _err(source, key, f"must be a non-empty array of {', '.join(allowed)}, got {value!r}")
+        raise _err(source, key, f"expected a non-empty array of {', '.join(allowed)}, got {value!r}")
     for i, v in enumerate(value):
         if v not in allowed:
-            raise _err(source, f"{key}[{i}]", f"= {v!r} is not one of {', '.join(allowed)}")
+            raise _err(source, f"{key}[{i}]", f"expected one of {', '.join(allowed)}, got {v!r}")
     if len(set(value)) != len(value):
-        raise _err(source, key, f"lists a kind twice: {value!r}")
+        raise _err(source, key, f"expected each kind once, got {value!r}")
     return tuple(value)
 
 
@@ -415,7 +399,7 @@ def _apply(base: Scenario, overrides: Mapping[str, Any], source: str, key: str) 
     try:
         scenario = base.with_values(dict(overrides))
     except ScenarioError as exc:
-        raise StudyError(f"{source}: key {key!r}: {exc}") from None
+        raise _err(source, key, str(exc)) from None
     canon = tuple(sorted((k, _canonical_value(scenario, k)) for k in overrides))
     return scenario, canon
 
@@ -474,23 +458,23 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     _check_keys(data, ("name", "description", "base_scenario", "plants", "controllers", "seeds", "overrides",
                        "grid", "monte_carlo", "attribution", "ladder", "output"), source, "")
     if "name" not in data:
-        raise _err(source, "name", "is required")
+        raise _err(source, "name", "expected a name, got none (the key is required)")
     name = data["name"]
     if not isinstance(name, str) or not _NAME_RE.match(name):
-        raise _err(source, "name", f"must be a string of letters, digits, '_' or '-', got {name!r}")
+        raise _err(source, "name", f"expected a string of letters, digits, '_' or '-', got {name!r}")
     description = data.get("description", "")
     if not isinstance(description, str):
-        raise _err(source, "description", f"must be a string, got {description!r}")
+        raise _err(source, "description", f"expected a string, got {description!r}")
     if "base_scenario" not in data:
-        raise _err(source, "base_scenario", "is required (the scenario file every run starts from)")
+        raise _err(source, "base_scenario", "expected the scenario file every run starts from, got none (the key is required)")
     if not isinstance(data["base_scenario"], str):
-        raise _err(source, "base_scenario", f"must be a path string, got {data['base_scenario']!r}")
+        raise _err(source, "base_scenario", f"expected a path string, got {data['base_scenario']!r}")
     base_dir = base_dir or Path.cwd()
     base_path = (base_dir / data["base_scenario"]).resolve()
     try:
         base0 = scenario_from_mapping(read_study_toml(base_path, "base scenario"), source=str(base_path))
     except (StudyError, ScenarioError) as exc:
-        raise StudyError(f"{source}: key 'base_scenario': {exc}") from None
+        raise _err(source, "base_scenario", str(exc)) from None
 
     plants = _kinds(data.get("plants", ["paper"]), PLANT_KINDS, source, "plants")
     controllers = _kinds(data.get("controllers", ["mpc"]), CONTROLLER_KINDS, source, "controllers")
@@ -505,11 +489,11 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     if "grid" in data:
         gtab = _flatten_dotted(_table(data["grid"], source, "grid"), source, "grid")
         if not gtab:
-            raise _err(source, "grid", "is empty: list at least one dotted key with its values")
+            raise _err(source, "grid", "expected at least one dotted key with its values, got an empty table")
         for k, values in gtab.items():
             gk = f"grid.{k}"
             if not isinstance(values, list) or not values:
-                raise _err(source, gk, f"must be a non-empty array of values, got {values!r}")
+                raise _err(source, gk, f"expected a non-empty array of values, got {values!r}")
             if k in _KIND_KEYS:
                 kinds = _kinds(values, PLANT_KINDS if k == "plant.kind" else CONTROLLER_KINDS, source, gk)
                 grid.append((k, kinds))
@@ -519,7 +503,7 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
                 _, canon = _apply(base, {k: v}, source, f"{gk}[{i}]")
                 canon_vals.append(canon[0][1])
             if len({json.dumps(v, sort_keys=True) for v in canon_vals}) != len(canon_vals):
-                raise _err(source, gk, f"lists a value twice: {values!r}")
+                raise _err(source, gk, f"expected each value once, got {values!r}")
             grid.append((k, tuple(canon_vals)))
 
     mc = _monte_carlo(data["monte_carlo"], base, source) if "monte_carlo" in data else None
@@ -546,17 +530,17 @@ def _no_kind_keys(overrides: Mapping[str, Any], source: str, key: str) -> None:
                                             f"(or make {k!r} a grid key)")
 
 
-def _seeds(value: Any, source: str) -> tuple[int, ...]:
+def _seeds(value: Any, source: str, key: str = "seeds") -> tuple[int, ...]:
     if isinstance(value, Mapping):
-        _check_keys(value, ("first", "count"), source, "seeds")
-        first = _integer(value.get("first", 0), source, "seeds.first", 0, 2**32 - 1)
-        count = _integer(value.get("count", 1), source, "seeds.count", 1, 100000)
+        _check_keys(value, ("first", "count"), source, key)
+        first = _integer(value.get("first", 0), source, f"{key}.first", 0, 2**32 - 1)
+        count = _integer(value.get("count", 1), source, f"{key}.count", 1, 100000)
         return tuple(range(first, first + count))
     if not isinstance(value, list) or not value:
-        raise _err(source, "seeds", f"must be a non-empty array of integers or {{first, count}}, got {value!r}")
-    seeds = tuple(_integer(v, source, f"seeds[{i}]", 0, 2**32 - 1) for i, v in enumerate(value))
+        raise _err(source, key, f"expected a non-empty array of integers or {{first, count}}, got {value!r}")
+    seeds = tuple(_integer(v, source, f"{key}[{i}]", 0, 2**32 - 1) for i, v in enumerate(value))
     if len(set(seeds)) != len(seeds):
-        raise _err(source, "seeds", f"lists a seed twice: {list(seeds)}")
+        raise _err(source, key, f"expected each seed once, got {list(seeds)}")
     return seeds
 
 
@@ -568,13 +552,13 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
     repeats = _integer(tab.get("repeats", 1), source, "monte_carlo.repeats", 1, 10_000)
     method = tab.get("method", "random")
     if method not in SAMPLING_METHODS:
-        raise _err(source, "monte_carlo.method", f"= {method!r} is not one of {', '.join(SAMPLING_METHODS)}")
+        raise _err(source, "monte_carlo.method", f"expected one of {', '.join(SAMPLING_METHODS)}, got {method!r}")
     if method in ("sobol", "saltelli") and samples & (samples - 1):
-        raise _err(source, "monte_carlo.samples", f"= {samples} must be a power of 2 for method {method!r} "
-                                                  f"(a Sobol sequence is balanced only at 2^m points)")
+        raise _err(source, "monte_carlo.samples", f"expected a power of 2 for method {method!r} (a Sobol "
+                                                  f"sequence is balanced only at 2^m points), got {samples}")
     params_tab = _table(tab.get("parameters", {}), source, "monte_carlo.parameters")
     if not params_tab:
-        raise _err(source, "monte_carlo.parameters", "is empty: give at least one parameter table")
+        raise _err(source, "monte_carlo.parameters", "expected at least one parameter table, got an empty table")
     params = []
     for k, spec in params_tab.items():
         pk = f"monte_carlo.parameters.{k}"
@@ -583,28 +567,28 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
         spec = _table(spec, source, pk)
         kind = spec.get("distribution")
         if kind not in DISTRIBUTIONS:
-            raise _err(source, f"{pk}.distribution", f"= {kind!r} is not one of {', '.join(DISTRIBUTIONS)}")
+            raise _err(source, f"{pk}.distribution", f"expected one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
         if kind == "uniform":
             _check_keys(spec, ("distribution", "low", "high"), source, pk)
             for need in ("low", "high"):
                 if need not in spec:
-                    raise _err(source, f"{pk}.{need}", "is required for a uniform distribution")
+                    raise _err(source, f"{pk}.{need}", "expected a number (required for a uniform distribution), got none")
             lo, hi = _number(spec["low"], source, f"{pk}.low"), _number(spec["high"], source, f"{pk}.high")
             if not hi > lo:
-                raise _err(source, f"{pk}.high", f"= {hi} must be > low = {lo}")
+                raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
             d = Distribution(k, "uniform", low=lo, high=hi)
             probes = [lo, hi]
         elif kind == "normal":
             _check_keys(spec, ("distribution", "mean", "std", "low", "high"), source, pk)
             for need in ("mean", "std"):
                 if need not in spec:
-                    raise _err(source, f"{pk}.{need}", "is required for a normal distribution")
+                    raise _err(source, f"{pk}.{need}", "expected a number (required for a normal distribution), got none")
             mean = _number(spec["mean"], source, f"{pk}.mean")
             std = _number(spec["std"], source, f"{pk}.std", 0.0, lo_open=True)
             lo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
             hi = _number(spec["high"], source, f"{pk}.high") if "high" in spec else None
             if lo is not None and hi is not None and not hi > lo:
-                raise _err(source, f"{pk}.high", f"= {hi} must be > low = {lo}")
+                raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
             d = Distribution(k, "normal", low=lo, high=hi, mean=mean, std=std)
             # An untruncated normal reaches any value; probe 6 sigma (p ~ 1e-9 beyond).
             probes = [lo if lo is not None else mean - 6 * std, hi if hi is not None else mean + 6 * std]
@@ -612,7 +596,7 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
             _check_keys(spec, ("distribution", "values"), source, pk)
             vals = spec.get("values")
             if not isinstance(vals, list) or not vals:
-                raise _err(source, f"{pk}.values", f"must be a non-empty array, got {vals!r}")
+                raise _err(source, f"{pk}.values", f"expected a non-empty array, got {vals!r}")
             canon = []
             for i, v in enumerate(vals):
                 _, c = _apply(base, {k: v}, source, f"{pk}.values[{i}]")
@@ -624,8 +608,8 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
                 base.with_values({k: v})
             except ScenarioError as exc:
                 hint = " (truncate the normal with low/high)" if kind == "normal" else ""
-                raise StudyError(f"{source}: key {pk!r}: the distribution reaches {v!r}, "
-                                 f"which the scenario rejects{hint}: {exc}") from None
+                raise _err(source, pk, f"expected a distribution the scenario accepts{hint}, got one that "
+                                       f"reaches {v!r}: {exc}") from None
         params.append(d)
     return MonteCarloSpec(samples=samples, seed=seed, parameters=tuple(params), method=method, repeats=repeats)
 
@@ -637,27 +621,27 @@ def _attribution(value: Any, base: Scenario, study_plants: tuple[str, ...], sour
     controllers, seeds = _section_kinds(tab, source, "attribution")
     metric = tab.get("metric", "iae_depth")
     if metric not in SCALAR_METRICS:
-        raise _err(source, "attribution.metric", f"= {metric!r} is not one of {', '.join(SCALAR_METRICS)}")
+        raise _err(source, "attribution.metric", f"expected one of {', '.join(SCALAR_METRICS)}, got {metric!r}")
     plants = _kinds(tab["plants"], PLANT_KINDS, source, "attribution.plants") if "plants" in tab else study_plants
     include_all = tab.get("include_all", True)
     if not isinstance(include_all, bool):
-        raise _err(source, "attribution.include_all", f"must be true or false, got {include_all!r}")
+        raise _err(source, "attribution.include_all", f"expected true or false, got {include_all!r}")
     nominal = _flatten_dotted(tab.get("nominal", {}), source, "attribution.nominal")
     _no_kind_keys(nominal, source, "attribution.nominal")
     nominal_scn, nominal_canon = _apply(base, nominal, source, "attribution.nominal")
     src_tab = _table(tab.get("sources", {}), source, "attribution.sources")
     if not src_tab:
-        raise _err(source, "attribution.sources", "is empty: name at least one mismatch source")
+        raise _err(source, "attribution.sources", "expected at least one mismatch source, got an empty table")
     sources = []
     owner: dict[str, str] = {}
     for sname, so in src_tab.items():
         sk = f"attribution.sources.{sname}"
         if not _NAME_RE.match(sname):
-            raise _err(source, sk, "source names may hold letters, digits, '_' and '-' only")
+            raise _err(source, sk, f"expected a source name of letters, digits, '_' and '-', got {sname!r}")
         so = _flatten_dotted(_table(so, source, sk), source, sk)
         _no_kind_keys(so, source, sk)
         if not so:
-            raise _err(source, sk, "is empty: a source switches on at least one override")
+            raise _err(source, sk, "expected at least one override (a source switches something on), got an empty table")
         for k in so:
             if k in owner:
                 raise _err(source, f"{sk}.{k}", f"is also set by source {owner[k]!r}: sources must not "
@@ -677,12 +661,7 @@ def _section_kinds(tab: Mapping[str, Any], source: str, section: str
     """Optional ``controllers`` / ``seeds`` of a section (None: the study's)."""
     controllers = (_kinds(tab["controllers"], CONTROLLER_KINDS, source, f"{section}.controllers")
                    if "controllers" in tab else None)
-    seeds = None
-    if "seeds" in tab:
-        try:
-            seeds = _seeds(tab["seeds"], source)
-        except StudyError as exc:
-            raise StudyError(str(exc).replace("key 'seeds", f"key '{section}.seeds")) from None
+    seeds = _seeds(tab["seeds"], source, f"{section}.seeds") if "seeds" in tab else None
     return controllers, seeds
 
 
@@ -693,12 +672,12 @@ def _ladder(value: Any, base: Scenario, source: str) -> LadderSpec:
     plants = _kinds(tab.get("plants", list(PLANT_KINDS)), PLANT_KINDS, source, "ladder.plants")
     cases_tab = _table(tab.get("cases", {"nominal": {}}), source, "ladder.cases")
     if not cases_tab:
-        raise _err(source, "ladder.cases", "is empty: omit it for one nominal case")
+        raise _err(source, "ladder.cases", "expected at least one case (omit the table for one nominal case), got an empty table")
     cases = []
     for cname, co in cases_tab.items():
         ck = f"ladder.cases.{cname}"
         if not _NAME_RE.match(cname):
-            raise _err(source, ck, "case names may hold letters, digits, '_' and '-' only")
+            raise _err(source, ck, f"expected a case name of letters, digits, '_' and '-', got {cname!r}")
         co = _flatten_dotted(_table(co, source, ck), source, ck)
         _no_kind_keys(co, source, ck)
         _, canon = _apply(base, co, source, ck)
@@ -714,20 +693,20 @@ def _output(value: Any, grid: list[tuple[str, tuple[Any, ...]]], source: str) ->
     if "heatmap_axes" in tab:
         ax = tab["heatmap_axes"]
         if not isinstance(ax, list) or len(ax) != 2 or ax[0] == ax[1]:
-            raise _err(source, "output.heatmap_axes", f"must be two different grid keys, got {ax!r}")
+            raise _err(source, "output.heatmap_axes", f"expected two different grid keys, got {ax!r}")
         for i, a in enumerate(ax):
             if a not in grid_keys:
-                raise _err(source, f"output.heatmap_axes[{i}]", f"= {a!r} is not a grid key ({', '.join(grid_keys)})")
+                raise _err(source, f"output.heatmap_axes[{i}]", f"expected a grid key ({', '.join(grid_keys)}), got {a!r}")
         axes = (ax[0], ax[1])
     elif len(grid_keys) >= 2:
         axes = (grid_keys[0], grid_keys[1])
     metrics = tab.get("heatmap_metrics", list(OutputSpec.heatmap_metrics))
     if not isinstance(metrics, list) or not metrics:
-        raise _err(source, "output.heatmap_metrics", f"must be a non-empty array of metric names, got {metrics!r}")
+        raise _err(source, "output.heatmap_metrics", f"expected a non-empty array of metric names, got {metrics!r}")
     for i, m in enumerate(metrics):
         if m not in SCALAR_METRICS:
-            raise _err(source, f"output.heatmap_metrics[{i}]", f"= {m!r} is not a run metric "
-                                                               f"({', '.join(SCALAR_METRICS)})")
+            raise _err(source, f"output.heatmap_metrics[{i}]", f"expected a run metric "
+                                                               f"({', '.join(SCALAR_METRICS)}), got {m!r}")
     record_runs = _integer(tab.get("record_runs", OutputSpec.record_runs), source, "output.record_runs", 0, 64)
     trace_dt = _number(tab.get("trace_dt_s", OutputSpec.trace_dt_s), source, "output.trace_dt_s", 0.0, 3600.0)
     return OutputSpec(heatmap_axes=axes, heatmap_metrics=tuple(metrics), record_runs=record_runs,
@@ -829,7 +808,7 @@ def check_plan(study: Study) -> tuple[Path, ...]:
         try:
             scn = study.base.with_values({k: v for k, v in overrides.items() if k not in _KIND_KEYS})
         except ScenarioError as exc:
-            raise StudyError(f"{src}: {where}: {exc}") from None
+            raise _err(src, where, str(exc)) from None
         for ctrl in ctrls:
             ckey = json.dumps([ctrl, scn.to_dict()["controller"], scn.disturbance.measured], sort_keys=True)
             if ckey not in built:
@@ -839,23 +818,21 @@ def check_plan(study: Study) -> tuple[Path, ...]:
                     read_study_toml(path, "controller tuning")  # non-UTF-8 / bad TOML named here
                     built[ckey] = float(build_controller(scn, ctrl).Ts)
                 except (StudyError, ScenarioError) as exc:
-                    raise StudyError(f"{src}: {where}: controller {ctrl!r}: key 'controller.config': {exc}") from None
+                    raise _err(src, where, f"controller {ctrl!r}: controller.config: {exc}") from None
                 except Exception as exc:  # noqa: BLE001 - any failure to build is a bad input here
-                    raise StudyError(f"{src}: {where}: controller {ctrl!r} cannot be built from "
+                    raise _err(src, where, f"controller {ctrl!r} cannot be built from "
                                      f"'controller.config' = {scn.controller.config!r} and 'controller.*': "
                                      f"{type(exc).__name__}: {exc}") from None
             Ts = built[ckey]
             dur = scn.run.duration_s
-            n = round(dur / Ts)
-            if n < 1 or not math.isclose(n * Ts, dur, rel_tol=0, abs_tol=1e-9 * max(1.0, dur)):
-                raise StudyError(f"{src}: {where}: key 'run.duration_s' = {dur} s is not a whole number of the "
-                                 f"{ctrl} controller's samples Ts = {Ts} s")
+            if not whole_multiple(dur, Ts):
+                raise _err(src, where, f"run.duration_s: expected a whole number of the {ctrl} controller's "
+                                       f"samples Ts = {Ts} s, got {dur} s")
             if any(p in MUJOCO_STEPPED_PLANTS for p in plants):
                 dt = scn.run.physics_dt_s or default_physics_dt_s()
-                m = round(Ts / dt)
-                if m < 1 or not math.isclose(m * dt, Ts, rel_tol=1e-9, abs_tol=1e-12):
-                    raise StudyError(f"{src}: {where}: key 'run.physics_dt_s' = {dt} s (MuJoCo physics step) does "
-                                     f"not divide the {ctrl} controller's Ts = {Ts} s")
+                if not whole_multiple(Ts, dt):
+                    raise _err(src, where, f"run.physics_dt_s: expected a MuJoCo physics step that divides the "
+                                           f"{ctrl} controller's Ts = {Ts} s, got {dt} s")
     return tuple(files.values())
 
 
