@@ -44,8 +44,10 @@ is hashable and comparable; :meth:`MPCConfig.expand` gives the (p, n) arrays.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, Union
 
@@ -70,11 +72,6 @@ _PROFILES: dict[str, str] = {
     "u_min": "u", "u_max": "u", "u_min_ecr": "u", "u_max_ecr": "u",
     "rate_min": "u", "rate_max": "u", "rate_min_ecr": "u", "rate_max_ecr": "u",
     "y_min": "y", "y_max": "y", "y_min_ecr": "y", "y_max_ecr": "y",
-}
-# Per-channel-only (no horizon dimension) vectors for the estimator.
-_CHANNEL_VECTORS: dict[str, str] = {
-    "kalman_measurement_std": "y", "kalman_disturbance_std": "y", "kalman_input_noise_std": "u",
-    "kalman_input_disturbance_std": "u",
 }
 
 
@@ -181,69 +178,12 @@ class MPCConfig:
     def __post_init__(self) -> None:
         where = label(self.source, MPCConfig)
         validate(self, where)  # each field on its own: type, range, shape (mpc.schema)
-
-        def err(name: str, msg: str) -> ConfigError:
-            return fail(ConfigError, where, name, msg)
-
-        p = self.p
-        if isinstance(self.m, int):
-            if self.m > p:
-                raise err("m", f"expected a control horizon <= p = {p}, got {self.m}")
-        elif sum(self.m) != p:
-            raise err("m", f"expected a blocking vector summing to p = {p}, got {self.m} (sum {sum(self.m)})")
-        if self.y_bound_start > p:
-            raise err("y_bound_start", f"expected an integer in [1, p = {p}], got {self.y_bound_start}")
+        # then what several fields say together, each error naming the field it blames
+        err = functools.partial(fail, ConfigError, where)
         shapes = {name: np.shape(getattr(self, name)) for name in _PROFILES}
-        for name, shape in shapes.items():
-            if len(shape) == 2 and shape[0] != p:
-                raise err(name, f"expected a per-step array of p = {p} rows, got shape {shape}")
-        for name in _PROFILES:  # bounds and their ECRs must have matching channel counts
-            if name.endswith("_ecr"):
-                bound = name[: -len("_ecr")]
-                try:
-                    np.broadcast_shapes(shapes[bound], shapes[name])
-                except ValueError:
-                    raise err(name, f"expected the shape of {bound} {shapes[bound]}, got {shapes[name]}") from None
-        for lo, hi in (("u_min", "u_max"), ("rate_min", "rate_max"), ("y_min", "y_max")):
-            a, b = np.asarray(getattr(self, lo)), np.asarray(getattr(self, hi))
-            if np.any(a == math.inf):
-                raise err(lo, f"expected a lower bound below +inf, got {getattr(self, lo)!r}")
-            if np.any(b == -math.inf):
-                raise err(hi, f"expected an upper bound above -inf, got {getattr(self, hi)!r}")
-            try:
-                shape = np.broadcast_shapes(a.shape, b.shape)
-            except ValueError:
-                raise err(hi, f"expected the shape of {lo} {a.shape}, got {b.shape}") from None
-            if np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape)):
-                raise err(lo, f"expected {lo} <= {hi} = {getattr(self, hi)!r}, got {getattr(self, lo)!r}")
-        # The input target must be reachable: outside a hard input bound the u_weights term
-        # pulls every plan against that bound for ever.
-        ut = np.asarray(self.u_target)
-        for bnd, ecr, sign in (("u_min", "u_min_ecr", -1.0), ("u_max", "u_max_ecr", 1.0)):
-            b, e = np.asarray(getattr(self, bnd)), np.asarray(getattr(self, ecr))
-            try:
-                shape = np.broadcast_shapes(ut.shape, b.shape, e.shape)
-            except ValueError:
-                raise err("u_target", f"expected the shape of {bnd} {b.shape}, got {ut.shape}") from None
-            utb, bb, eb = (np.broadcast_to(a, shape) for a in (ut, b, e))
-            if np.any((eb == 0) & (sign * (utb - bb) > 0)):
-                raise err("u_target", f"expected a target inside the hard input bounds, got {self.u_target!r}: "
-                                      f"outside the hard bound {bnd} = {getattr(self, bnd)!r} (ECR 0)")
-        # Moves after the control horizon (and within blocks) are zero, so du = 0 must be allowed.
-        if np.any(np.asarray(self.rate_min) > 0):
-            raise err("rate_min", f"expected <= 0 (moves after the control horizon are zero), got {self.rate_min!r}")
-        if np.any(np.asarray(self.rate_max) < 0):
-            raise err("rate_max", f"expected >= 0 (moves after the control horizon are zero), got {self.rate_max!r}")
-        if self.qp_eps_abs == 0.0 and self.qp_eps_rel == 0.0:
-            raise err("qp_eps_abs", "expected qp_eps_abs or qp_eps_rel > 0 (OSQP could never stop), got both 0")
-        # A hard output bound is allowed, but may make the QP infeasible (paper, sec. 3.1).
-        for bnd, ecr in (("y_min", "y_min_ecr"), ("y_max", "y_max_ecr")):
-            shape = np.broadcast_shapes(shapes[bnd], shapes[ecr])
-            b = np.broadcast_to(np.asarray(getattr(self, bnd)), shape)
-            e = np.broadcast_to(np.asarray(getattr(self, ecr)), shape)
-            if np.any(np.isfinite(b) & (e == 0)):
-                warnings.warn(f"{where}: {ecr}: a hard output bound ({bnd}, ECR 0) may make the QP "
-                              f"infeasible under disturbances or model mismatch", UserWarning, stacklevel=3)
+        _check_horizons(self, shapes, err)
+        _check_bounds(self, shapes, err)
+        _warn_hard_output_bounds(self, shapes, where)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -332,6 +272,82 @@ class MPCConfig:
         # "default" spells the toolbox default (None) in a file, where None cannot be written.
         kwargs = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
         return cls(**kwargs, source=source)
+
+
+Fail = Callable[[str, str], ConfigError]  # (key, message) -> the error naming the config's source
+
+
+def _check_horizons(c: MPCConfig, shapes: dict[str, tuple[int, ...]], err: Fail) -> None:
+    """m, y_bound_start and the per-step profiles against the prediction horizon p."""
+    p = c.p
+    if isinstance(c.m, int):
+        if c.m > p:
+            raise err("m", f"expected a control horizon <= p = {p}, got {c.m}")
+    elif sum(c.m) != p:
+        raise err("m", f"expected a blocking vector summing to p = {p}, got {c.m} (sum {sum(c.m)})")
+    if c.y_bound_start > p:
+        raise err("y_bound_start", f"expected an integer in [1, p = {p}], got {c.y_bound_start}")
+    for name, shape in shapes.items():
+        if len(shape) == 2 and shape[0] != p:
+            raise err(name, f"expected a per-step array of p = {p} rows, got shape {shape}")
+    if c.qp_eps_abs == 0.0 and c.qp_eps_rel == 0.0:
+        raise err("qp_eps_abs", "expected qp_eps_abs or qp_eps_rel > 0 (OSQP could never stop), got both 0")
+
+
+def _check_bounds(c: MPCConfig, shapes: dict[str, tuple[int, ...]], err: Fail) -> None:
+    """Bounds: matching shapes with their ECRs, lower <= upper, a reachable input target, du = 0 allowed."""
+    for name in _PROFILES:  # bounds and their ECRs must have matching channel counts
+        if name.endswith("_ecr"):
+            bound = name[: -len("_ecr")]
+            try:
+                np.broadcast_shapes(shapes[bound], shapes[name])
+            except ValueError:
+                raise err(name, f"expected the shape of {bound} {shapes[bound]}, got {shapes[name]}") from None
+    for lo, hi in (("u_min", "u_max"), ("rate_min", "rate_max"), ("y_min", "y_max")):
+        a, b = np.asarray(getattr(c, lo)), np.asarray(getattr(c, hi))
+        if np.any(a == math.inf):
+            raise err(lo, f"expected a lower bound below +inf, got {getattr(c, lo)!r}")
+        if np.any(b == -math.inf):
+            raise err(hi, f"expected an upper bound above -inf, got {getattr(c, hi)!r}")
+        try:
+            shape = np.broadcast_shapes(a.shape, b.shape)
+        except ValueError:
+            raise err(hi, f"expected the shape of {lo} {a.shape}, got {b.shape}") from None
+        if np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape)):
+            raise err(lo, f"expected {lo} <= {hi} = {getattr(c, hi)!r}, got {getattr(c, lo)!r}")
+    _check_input_target(c, err)
+    # Moves after the control horizon (and within blocks) are zero, so du = 0 must be allowed.
+    if np.any(np.asarray(c.rate_min) > 0):
+        raise err("rate_min", f"expected <= 0 (moves after the control horizon are zero), got {c.rate_min!r}")
+    if np.any(np.asarray(c.rate_max) < 0):
+        raise err("rate_max", f"expected >= 0 (moves after the control horizon are zero), got {c.rate_max!r}")
+
+
+def _check_input_target(c: MPCConfig, err: Fail) -> None:
+    """The input target must be reachable: outside a hard input bound the u_weights term
+    pulls every plan against that bound for ever."""
+    ut = np.asarray(c.u_target)
+    for bnd, ecr, sign in (("u_min", "u_min_ecr", -1.0), ("u_max", "u_max_ecr", 1.0)):
+        b, e = np.asarray(getattr(c, bnd)), np.asarray(getattr(c, ecr))
+        try:
+            shape = np.broadcast_shapes(ut.shape, b.shape, e.shape)
+        except ValueError:
+            raise err("u_target", f"expected the shape of {bnd} {b.shape}, got {ut.shape}") from None
+        utb, bb, eb = (np.broadcast_to(a, shape) for a in (ut, b, e))
+        if np.any((eb == 0) & (sign * (utb - bb) > 0)):
+            raise err("u_target", f"expected a target inside the hard input bounds, got {c.u_target!r}: "
+                                  f"outside the hard bound {bnd} = {getattr(c, bnd)!r} (ECR 0)")
+
+
+def _warn_hard_output_bounds(c: MPCConfig, shapes: dict[str, tuple[int, ...]], where: str) -> None:
+    """A hard output bound is allowed, but may make the QP infeasible (paper, sec. 3.1)."""
+    for bnd, ecr in (("y_min", "y_min_ecr"), ("y_max", "y_max_ecr")):
+        shape = np.broadcast_shapes(shapes[bnd], shapes[ecr])
+        b = np.broadcast_to(np.asarray(getattr(c, bnd)), shape)
+        e = np.broadcast_to(np.asarray(getattr(c, ecr)), shape)
+        if np.any(np.isfinite(b) & (e == 0)):
+            warnings.warn(f"{where}: {ecr}: a hard output bound ({bnd}, ECR 0) may make the QP "
+                          f"infeasible under disturbances or model mismatch", UserWarning, stacklevel=4)
 
 
 #: Settings whose default (None) a file writes as the string "default".

@@ -255,29 +255,9 @@ def _compile(tp: Any, r: Rule) -> _Conv:
     """The converter of annotation ``tp`` under rule ``r``."""
     origin = get_origin(tp)
     if r.shape is not None:
-        return _profile(r, origin in (typing.Union, types.UnionType) and type(None) in get_args(tp))
-    if origin in (typing.Union, types.UnionType):
-        args = get_args(tp)
-        optional = type(None) in args
-        alts = [_compile(a, r) for a in args if a is not type(None)]
-        if optional and len(alts) == 1:
-            inner, accepts = alts[0].fn, alts[0].accepts
-
-            def fn_optional(v: Any, key: str, source: str, error: type) -> Any:
-                return None if v is None else inner(v, key, source, error)
-
-            return _Conv(fn_optional, lambda v: v is None or accepts(v), alts[0].expects + " (or none)")
-
-        def fn_union(v: Any, key: str, source: str, error: type) -> Any:
-            if v is None and optional:
-                return None
-            for alt in alts:
-                if alt.accepts(v):
-                    return alt(v, key, source, error)
-            raise _expected(error, source, key, expects, v)
-
-        expects = " or ".join(a.expects for a in alts) + (" (or none)" if optional else "")
-        return _Conv(fn_union, lambda v: (v is None and optional) or any(a.accepts(v) for a in alts), expects)
+        return _profile(r, origin in _UNIONS and type(None) in get_args(tp))
+    if origin in _UNIONS:
+        return _union(tp, r)
     if origin is Literal:
         allowed = get_args(tp)
         return _Conv(lambda v, k, s, e: check_choice(v, allowed, k, s, e), lambda v: v in allowed,
@@ -286,58 +266,99 @@ def _compile(tp: Any, r: Rule) -> _Conv:
         return _Conv(lambda v, k, s, e: build(tp, check_table(v, k, s, e), s, k, e),
                      lambda v: isinstance(v, Mapping), "a table")
     if origin is tuple:
-        args = get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            item = _compile(args[0], r)
-
-            def fn_seq(v: Any, key: str, source: str, error: type) -> Any:
-                if not isinstance(v, _SEQ):
-                    raise _expected(error, source, key, f"an array of {item.expects}", v)
-                return tuple(item(x, f"{key}[{i}]", source, error) for i, x in enumerate(v))
-
-            return _Conv(fn_seq, lambda v: isinstance(v, _SEQ), f"an array of {item.expects}")
-        items = [_compile(a, r) for a in args]
-
-        def fn_tuple(v: Any, key: str, source: str, error: type) -> Any:
-            if not isinstance(v, (list, tuple)) or len(v) != len(items):
-                raise _expected(error, source, key, f"an array of {len(items)} entries", v)
-            return tuple(c(x, f"{key}[{i}]", source, error) for i, (c, x) in enumerate(zip(items, v)))
-
-        return _Conv(fn_tuple, lambda v: isinstance(v, (list, tuple)), f"an array of {len(items)} entries")
-    if origin is Mapping or tp is Mapping or origin is dict or tp is dict:
+        return _tuple(tp, r)
+    if Mapping in (origin, tp) or dict in (origin, tp):
         return _Conv(lambda v, k, s, e: dict(check_table(v, k, s, e)), lambda v: isinstance(v, Mapping), "a table")
-    if tp is float or tp is int:
-        integer = tp is int
-        lo = -math.inf if r.lo is None else r.lo
-        hi = math.inf if r.hi is None else r.hi
-        exact = int if integer else float
-        lo_open, hi_open, finite, plain = r.lo_open, r.hi_open, r.finite, r.choices is None
-
-        def fn_num(v: Any, key: str, source: str, error: type) -> Any:
-            # fast path for the common value (a NaN fails the comparisons, inf fails v - v == 0)
-            if type(v) is exact and plain and (v > lo if lo_open else v >= lo) and \
-                    (v < hi if hi_open else v <= hi) and (not finite or v - v == 0):
-                return v
-            return check_number(v, key, source, r, error, integer)
-
-        return _Conv(fn_num, _is_int if integer else _is_real, "an integer" if integer else "a number")
+    if tp in (float, int):
+        return _number(tp is int, r)
     if tp is bool:
-        def fn_bool(v: Any, key: str, source: str, error: type) -> bool:
-            if not isinstance(v, _BOOL):
-                raise _expected(error, source, key, "true or false", v)
-            return bool(v)
-
-        return _Conv(fn_bool, lambda v: isinstance(v, _BOOL), "true or false")
+        return _Conv(_bool, lambda v: isinstance(v, _BOOL), "true or false")
     if tp is str:
-        def fn_str(v: Any, key: str, source: str, error: type) -> str:
-            if not isinstance(v, str):
-                raise _expected(error, source, key, "a string", v)
-            return v if r.choices is None else check_choice(v, r.choices, key, source, error)
-
-        return _Conv(fn_str, lambda v: isinstance(v, str), "a string")
+        return _Conv(lambda v, k, s, e: _string(v, k, s, e, r), lambda v: isinstance(v, str), "a string")
     if tp is Any:
         return _Conv(lambda v, k, s, e: v, lambda v: True, "a value")
     raise TypeError(f"schema: unsupported field type {tp!r}")  # a bug in a config class, not in a file
+
+
+_UNIONS = (typing.Union, types.UnionType)
+
+
+def _union(tp: Any, r: Rule) -> _Conv:
+    """``X | None`` (None passes) or ``X | Y``: the first alternative whose type the value has."""
+    args = get_args(tp)
+    optional = type(None) in args
+    alts = [_compile(a, r) for a in args if a is not type(None)]
+    if optional and len(alts) == 1:
+        inner, accepts = alts[0].fn, alts[0].accepts
+
+        def fn_optional(v: Any, key: str, source: str, error: type) -> Any:
+            return None if v is None else inner(v, key, source, error)
+
+        return _Conv(fn_optional, lambda v: v is None or accepts(v), alts[0].expects + " (or none)")
+    expects = " or ".join(a.expects for a in alts) + (" (or none)" if optional else "")
+
+    def fn_union(v: Any, key: str, source: str, error: type) -> Any:
+        if v is None and optional:
+            return None
+        for alt in alts:
+            if alt.accepts(v):
+                return alt(v, key, source, error)
+        raise _expected(error, source, key, expects, v)
+
+    return _Conv(fn_union, lambda v: (v is None and optional) or any(a.accepts(v) for a in alts), expects)
+
+
+def _tuple(tp: Any, r: Rule) -> _Conv:
+    """``tuple[X, ...]`` (any length) or ``tuple[X, Y]`` (fixed) from a list or tuple."""
+    args = get_args(tp)
+    if len(args) == 2 and args[1] is Ellipsis:
+        item = _compile(args[0], r)
+        expects = f"an array of {item.expects}"
+
+        def fn_seq(v: Any, key: str, source: str, error: type) -> Any:
+            if not isinstance(v, _SEQ):
+                raise _expected(error, source, key, expects, v)
+            return tuple(item(x, f"{key}[{i}]", source, error) for i, x in enumerate(v))
+
+        return _Conv(fn_seq, lambda v: isinstance(v, _SEQ), expects)
+    items = [_compile(a, r) for a in args]
+    expects = f"an array of {len(items)} entries"
+
+    def fn_tuple(v: Any, key: str, source: str, error: type) -> Any:
+        if not isinstance(v, _SEQ) or len(v) != len(items):
+            raise _expected(error, source, key, expects, v)
+        return tuple(c(x, f"{key}[{i}]", source, error) for i, (c, x) in enumerate(zip(items, v, strict=True)))
+
+    return _Conv(fn_tuple, lambda v: isinstance(v, _SEQ), expects)
+
+
+def _number(integer: bool, r: Rule) -> _Conv:
+    """A float (or int) field: a fast path for the common value, :func:`check_number` else."""
+    lo = -math.inf if r.lo is None else r.lo
+    hi = math.inf if r.hi is None else r.hi
+    exact = int if integer else float
+    lo_open, hi_open, finite, plain = r.lo_open, r.hi_open, r.finite, r.choices is None
+
+    def fn_num(v: Any, key: str, source: str, error: type) -> Any:
+        # a NaN fails the comparisons, an inf fails v - v == 0: both take the slow path and fail there
+        if type(v) is exact and plain and (v > lo if lo_open else v >= lo) and \
+                (v < hi if hi_open else v <= hi) and (not finite or v - v == 0):
+            return v
+        return check_number(v, key, source, r, error, integer)
+
+    return _Conv(fn_num, _is_int if integer else _is_real, "an integer" if integer else "a number")
+
+
+def _bool(v: Any, key: str, source: str, error: type) -> bool:
+    if not isinstance(v, _BOOL):
+        raise _expected(error, source, key, "true or false", v)
+    return bool(v)
+
+
+def _string(v: Any, key: str, source: str, error: type, r: Rule) -> str:
+    if not isinstance(v, str):
+        raise _expected(error, source, key, "a string", v)
+    return v if r.choices is None else check_choice(v, r.choices, key, source, error)
 
 
 @lru_cache(maxsize=None)
