@@ -40,6 +40,7 @@ import numpy as np
 
 from auvsim.hydrodynamics import VELOCITY_FACTORS, WRENCH_COMPONENTS
 from auvsim.propulsion import PropellerParams
+from mpc.schema import ConfigError, Rule, check_choice, check_integer, check_keys, check_number, check_table, fail
 
 __all__ = ["MODELS_DIR", "DEFAULT_VEHICLE", "HydroModelKind", "Coefficient", "FinSpec",
            "HullProfile", "HydroModel", "VehicleFileError", "vehicle_names", "vehicle_dir",
@@ -60,9 +61,9 @@ ADDED_MASS_NAMES: dict[str, tuple[int, int]] = {
 }
 
 
-class VehicleFileError(ValueError):
+class VehicleFileError(ConfigError):
     """A vehicle folder or coefficient file is missing or invalid; the message names the
-    file and the key."""
+    file and the key (``FILE: key: expected ..., got ...``, mpc.schema)."""
 
 
 class HydroModelKind(str, enum.Enum):
@@ -194,23 +195,21 @@ def _coef(tab: dict, key: str, src: Path, prefix: str, unit: str | None = None,
     full = f"{prefix}.{key}" if prefix else key
     if key not in tab:
         if required:
-            raise VehicleFileError(f"{src}: missing key '{full}'")
+            raise fail(VehicleFileError, str(src), full, "expected a value, got none (the key is required)")
         if default is None:
             return None
         return Coefficient(full, float(default), unit or "", "default")
     ent = tab[key]
     if not isinstance(ent, dict) or set(ent) - {"value", "unit", "source"} or "value" not in ent:
-        raise VehicleFileError(f"{src}: key '{full}' must be an inline table "
-                               "{value = ..., unit = \"...\", source = \"...\"}")
+        raise fail(VehicleFileError, str(src), full, "expected an inline table {value = ..., unit = \"...\", "
+                                                     f"source = \"...\"}}, got {ent!r}")
     for k in ("unit", "source"):
         if not isinstance(ent.get(k), str) or not ent[k].strip():
-            raise VehicleFileError(f"{src}: key '{full}' needs a non-empty '{k}'")
-    val = ent["value"]
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-        raise VehicleFileError(f"{src}: key '{full}.value' must be a finite number, got {val!r}")
+            raise fail(VehicleFileError, str(src), f"{full}.{k}", f"expected a non-empty string, got {ent.get(k)!r}")
+    val = check_number(ent["value"], f"{full}.value", str(src), error=VehicleFileError)
     if unit is not None and ent["unit"] != unit:
-        raise VehicleFileError(f"{src}: key '{full}' must be in {unit!r}, got {ent['unit']!r}")
-    return Coefficient(full, float(val), ent["unit"], ent["source"])
+        raise fail(VehicleFileError, str(src), f"{full}.unit", f"expected {unit!r}, got {ent['unit']!r}")
+    return Coefficient(full, val, ent["unit"], ent["source"])
 
 
 _TERM = re.compile(r"^([XYZKMN])((?:\|?[uvwpqr]\|?){1,2})$")
@@ -218,12 +217,10 @@ _TERM = re.compile(r"^([XYZKMN])((?:\|?[uvwpqr]\|?){1,2})$")
 
 def _parse_term(name: str, src: Path) -> tuple[int, int, int]:
     m = _TERM.match(name)
-    if not m:
-        raise VehicleFileError(f"{src}: damping key '{name}' is not a component X/Y/Z/K/M/N "
-                               "followed by one or two factors u v w p q r or |u| ... |r|")
-    facs = re.findall(r"\|[uvwpqr]\||[uvwpqr]", m.group(2))
-    if "".join(facs) != m.group(2) or not 1 <= len(facs) <= 2:
-        raise VehicleFileError(f"{src}: damping key '{name}': cannot read its factors")
+    facs = re.findall(r"\|[uvwpqr]\||[uvwpqr]", m.group(2)) if m else []
+    if not m or "".join(facs) != m.group(2) or not 1 <= len(facs) <= 2:
+        raise fail(VehicleFileError, str(src), f"damping.{name}", "expected a name: a component X/Y/Z/K/M/N "
+                   f"followed by one or two factors u v w p q r or |u| ... |r|, got {name!r}")
     idx = [VELOCITY_FACTORS.index(f) for f in facs]
     if len(idx) == 1:
         idx.append(0)
@@ -287,8 +284,8 @@ def _apply_overrides(data: dict, overrides: dict[str, float], src: Path) -> None
         elif len(parts) == 2 and isinstance(data.get(parts[0]), dict):
             ent = data[parts[0]].get(parts[1])
         if not isinstance(ent, dict) or "value" not in ent:
-            raise VehicleFileError(f"{src}: VehicleVariant.coefficients key {key!r} names no value of the file "
-                                   "(use 'table.key' or 'fin.<name>.key')")
+            raise fail(VehicleFileError, str(src), key, "expected a value of the file to override "
+                       "(VehicleVariant.coefficients: 'table.key' or 'fin.<name>.key'), got none there")
         ent["source"] = f"VehicleVariant override (file: {ent['value']!r}, {ent.get('source', '')})"
         ent["value"] = float(val)
 
@@ -298,59 +295,38 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
     e.g. ``{"damping.Zuw": -20.0, "fin.stern_plane.x": -0.6}``) applied first; errors name the
     file and the key."""
     src = Path(path)
+    where = str(src)
     try:
         data = tomllib.loads(src.read_text())
     except FileNotFoundError as exc:
-        raise VehicleFileError(f"{src}: file not found") from exc
+        raise fail(VehicleFileError, where, "", "file not found") from exc
     except tomllib.TOMLDecodeError as exc:
-        raise VehicleFileError(f"{src}: not valid TOML ({exc})") from exc
+        raise fail(VehicleFileError, where, "", f"not valid TOML ({exc})") from exc
     if overrides:
         _apply_overrides(data, overrides, src)
-    known = {"model", "added_mass", "damping", "hull", "fin", "propulsion"}
-    extra = set(data) - known
-    if extra:
-        raise VehicleFileError(f"{src}: unknown table(s) {sorted(extra)} (known: {sorted(known)})")
-    model = data.get("model")
-    if not isinstance(model, dict) or "kind" not in model:
-        raise VehicleFileError(f"{src}: missing key 'model.kind' (maneuvering or ellipsoid)")
-    try:
-        kind = HydroModelKind(model["kind"])
-    except ValueError as exc:
-        raise VehicleFileError(f"{src}: key 'model.kind' = {model['kind']!r}: must be one of "
-                               f"{[k.value for k in HydroModelKind]}") from exc
+    check_keys(data, ("model", "added_mass", "damping", "hull", "fin", "propulsion"), where, "",
+               VehicleFileError, what="table")
+    model = check_table(data.get("model"), "model", where, VehicleFileError)
+    kind = HydroModelKind(check_choice(model.get("kind"), [k.value for k in HydroModelKind], "model.kind", where,
+                                       VehicleFileError))
     coefs: dict[str, Coefficient] = {}
-    hull_tab = data.get("hull")
-    if not isinstance(hull_tab, dict):
-        raise VehicleFileError(f"{src}: missing table [hull]")
-    n_strips = hull_tab.get("strips", 60)
-    if isinstance(n_strips, bool) or not isinstance(n_strips, int) or not 4 <= n_strips <= 400:
-        raise VehicleFileError(f"{src}: key 'hull.strips' must be an integer in [4, 400], got {n_strips!r}")
-    profile = hull_tab.get("profile")
-    if profile == "myring":
-        hull = _myring(hull_tab, src, n_strips, coefs)
-    elif profile == "spheroid":
-        hull = _spheroid(hull_tab, src, n_strips, coefs)
-    else:
-        raise VehicleFileError(f"{src}: key 'hull.profile' must be 'myring' or 'spheroid', got {profile!r}")
+    hull_tab = check_table(data.get("hull"), "hull", where, VehicleFileError)
+    n_strips = check_integer(hull_tab.get("strips", 60), "hull.strips", where, 4, 400, VehicleFileError)
+    profile = check_choice(hull_tab.get("profile"), ("myring", "spheroid"), "hull.profile", where, VehicleFileError)
+    hull = (_myring if profile == "myring" else _spheroid)(hull_tab, src, n_strips, coefs)
     cdc = _coef(hull_tab, "cross_flow_drag_coefficient", src, "hull", "1",
                 required=kind is HydroModelKind.MANEUVERING, default=0.0)
     if cdc.source != "default":
         coefs[cdc.name] = cdc
-    if cdc.value < 0.0:
-        raise VehicleFileError(f"{src}: key 'hull.cross_flow_drag_coefficient' must be >= 0")
+    check_number(cdc.value, "hull.cross_flow_drag_coefficient.value", where, Rule(0.0), VehicleFileError)
 
     M_A = None
     damping: dict[str, Coefficient] = {}
     terms: list[tuple[int, int, int, float]] = []
     fins: list[FinSpec] = []
     if kind is HydroModelKind.MANEUVERING:
-        am = data.get("added_mass")
-        if not isinstance(am, dict):
-            raise VehicleFileError(f"{src}: missing table [added_mass]")
-        for k in am:
-            if k not in ADDED_MASS_NAMES:
-                raise VehicleFileError(f"{src}: key 'added_mass.{k}' is not an added-mass derivative "
-                                       f"({', '.join(ADDED_MASS_NAMES)})")
+        am = check_table(data.get("added_mass"), "added_mass", where, VehicleFileError)
+        check_keys(am, tuple(ADDED_MASS_NAMES), where, "added_mass", VehicleFileError, what="added-mass derivative")
         M_A = np.zeros((6, 6))
         for k, (i, j) in ADDED_MASS_NAMES.items():
             c = _coef(am, k, src, "added_mass", required=i == j)
@@ -358,10 +334,10 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
                 coefs[c.name] = c
                 M_A[i, j] = -c.value
         if not np.allclose(M_A, M_A.T, rtol=0, atol=1e-12):
-            raise VehicleFileError(f"{src}: [added_mass] must be symmetric (e.g. Zqdot = Mwdot, "
-                                   "Yrdot = Nvdot): an ideal fluid's added mass is")
+            raise fail(VehicleFileError, where, "added_mass", "expected a symmetric M_A (e.g. Zqdot = Mwdot, "
+                       "Yrdot = Nvdot: an ideal fluid's added mass is), got an asymmetric one")
         if np.min(np.linalg.eigvalsh(M_A)) <= 0.0:
-            raise VehicleFileError(f"{src}: [added_mass] gives an M_A that is not positive definite")
+            raise fail(VehicleFileError, where, "added_mass", "expected a positive definite M_A, got one that is not")
         for k, ent in (data.get("damping") or {}).items():
             comp, i, j = _parse_term(k, src)
             c = _coef({k: ent}, k, src, "damping")
@@ -370,18 +346,17 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
             terms.append((comp, i, j, c.value))
         fin_list = data.get("fin") or []
         if not isinstance(fin_list, list):
-            raise VehicleFileError(f"{src}: 'fin' must be an array of tables [[fin]]")
+            raise fail(VehicleFileError, where, "fin", f"expected an array of tables [[fin]], got {fin_list!r}")
         for n, ft in enumerate(fin_list):
             pre = f"fin[{n}]"
             name = ft.get("name")
             if not isinstance(name, str) or not name:
-                raise VehicleFileError(f"{src}: key '{pre}.name' must be a non-empty string")
-            orient = ft.get("orientation")
-            if orient not in ("horizontal", "vertical"):
-                raise VehicleFileError(f"{src}: key '{pre}.orientation' must be 'horizontal' or 'vertical'")
+                raise fail(VehicleFileError, where, f"{pre}.name", f"expected a non-empty string, got {name!r}")
+            orient = check_choice(ft.get("orientation"), ("horizontal", "vertical"), f"{pre}.orientation", where,
+                                  VehicleFileError)
             hinge = ft.get("hinge", "")
             if not isinstance(hinge, str):
-                raise VehicleFileError(f"{src}: key '{pre}.hinge' must be a joint name or \"\"")
+                raise fail(VehicleFileError, where, f"{pre}.hinge", f"expected a joint name or \"\", got {hinge!r}")
             vals = {}
             for key, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("lift_gain", "kg/(m rad)"),
                               ("lift_slope", "1/rad"), ("stall_angle", "rad"), ("aspect_ratio", "1"),
@@ -389,11 +364,9 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
                 c = _coef(ft, key, src, pre, unit)
                 coefs[c.name] = c
                 vals[key] = c.value
-            for key in ("lift_slope", "stall_angle", "aspect_ratio", "oswald_efficiency"):
-                if vals[key] <= 0.0:
-                    raise VehicleFileError(f"{src}: key '{pre}.{key}' must be > 0")
-            if vals["lift_gain"] < 0.0 or vals["drag_coefficient"] < 0.0:
-                raise VehicleFileError(f"{src}: keys '{pre}.lift_gain' and '{pre}.drag_coefficient' must be >= 0")
+            for key, lo_open in (("lift_slope", True), ("stall_angle", True), ("aspect_ratio", True),
+                                 ("oswald_efficiency", True), ("lift_gain", False), ("drag_coefficient", False)):
+                check_number(vals[key], f"{pre}.{key}.value", where, Rule(0.0, lo_open=lo_open), VehicleFileError)
             fins.append(FinSpec(name=name, orientation=orient, hinge=hinge, x_m=vals["x"], y_m=vals["y"],
                                 z_m=vals["z"], lift_gain_kg_per_m=vals["lift_gain"],
                                 lift_slope_per_rad=vals["lift_slope"], stall_rad=vals["stall_angle"],
@@ -401,8 +374,10 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
                                 oswald_efficiency=vals["oswald_efficiency"],
                                 drag_coefficient=vals["drag_coefficient"]))
     elif any(k in data for k in ("added_mass", "damping", "fin")):
-        raise VehicleFileError(f"{src}: an 'ellipsoid' vehicle takes its hydrodynamics from the MJCF's "
-                               "fluid geoms; [added_mass], [damping] and [[fin]] are for 'maneuvering'")
+        extra = next(k for k in ("added_mass", "damping", "fin") if k in data)
+        raise fail(VehicleFileError, where, extra, "expected no such table for an 'ellipsoid' vehicle (its "
+                   "hydrodynamics come from the MJCF's fluid geoms; [added_mass], [damping] and [[fin]] are for "
+                   "'maneuvering'), got one")
     prop = None
     if "propulsion" in data:
         try:

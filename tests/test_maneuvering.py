@@ -281,8 +281,8 @@ def _copy_vehicle(tmp_path, name="remus100"):
 
 @pytest.mark.parametrize("edit,match", [
     (lambda t: t.replace('Zwdot = { value = -35.5, unit = "kg", ', 'Zwdot = { value = -35.5, ', 1),
-     r"added_mass.Zwdot' needs a non-empty 'unit'"),
-    (lambda t: t.replace('"Zw|w|" =', '"Zwx" =', 1), r"damping key 'Zwx'"),
+     r"added_mass\.Zwdot\.unit: expected a non-empty string"),
+    (lambda t: t.replace('"Zw|w|" =', '"Zwx" =', 1), r"damping\.Zwx: expected a name"),
     (lambda t: t.replace('Mwdot = { value = -1.93,', 'Mwdot = { value = -1.5,', 1), r"symmetric"),
     (lambda t: t.replace('kind = "maneuvering"', 'kind = "potential"', 1), r"model.kind"),
     (lambda t: t.replace('hinge = "stern_plane"', 'hinge = "flap"', 1), r"hinge 'flap'"),
@@ -386,7 +386,7 @@ def test_variants_change_physical_quantities() -> None:
     d2 = depth_plane_derivatives(v, U)
     assert d2["M_delta"] == pytest.approx(9.64 * 0.5 * U * U, rel=1e-3)
     assert d2["Z_delta"] == pytest.approx(d0["Z_delta"], rel=1e-9)
-    with pytest.raises(VehicleFileError, match=r"'damping.Zxx'"):
+    with pytest.raises(VehicleFileError, match=r"damping\.Zxx: expected a value of the file"):
         Vehicle.load("remus100", VehicleVariant(coefficients=(("damping.Zxx", 1.0),)))
     with pytest.raises(TypeError, match="coefficients"):
         VehicleVariant(coefficients=(("damping.Zuw", "x"),))

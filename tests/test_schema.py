@@ -1,4 +1,5 @@
-"""The one validation engine (mpc/schema.py): every configuration kind reports a bad key, value
+"""The one validation engine (mpc/schema.py): every configuration kind (scenario, study, controller
+file, PID gains, VehicleVariant, vehicle hydro.toml) reports a bad key, value
 or type as ``SOURCE: dotted.key: expected ..., got ...`` before any work is done, and the one
 "whole number of steps" test agrees with exact rational arithmetic."""
 
@@ -114,3 +115,21 @@ def test_whole_multiple_against_exact_arithmetic() -> None:
             off = float(Fraction(value) + s / 100)  # a hundredth of a step off: not whole
             assert whole_multiple(off, step) is None, (off, step)
     assert whole_multiple(0.3, 0.1) == 3 and whole_multiple(8.1, 0.2) is None
+
+
+@pytest.mark.parametrize("old, new, key, words", [
+    ("strips = ", "strips = 2 #", "hull.strips", "expected an integer in [4, 400], got 2"),
+    ('kind = "maneuvering"', 'kind = "potential"', "model.kind", "expected one of 'maneuvering', 'ellipsoid'"),
+    ('Zwdot = { value = -35.5,', 'Zwdot = { value = "big",', "added_mass.Zwdot.value", "expected a number"),
+    ("[hull]", "[hul]\n[hull]", "hul", "unknown table"),
+])
+def test_vehicle_file_errors_in_the_one_format(tmp_path: Path, old: str, new: str, key: str, words: str) -> None:
+    from auvsim.vehicles import VehicleFileError, load_hydro_model, vehicle_dir
+
+    path = tmp_path / "hydro.toml"
+    text = (vehicle_dir("remus100") / "hydro.toml").read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(VehicleFileError) as err:
+        load_hydro_model(path)
+    assert words in _check(err.value, str(path), key)["msg"]
