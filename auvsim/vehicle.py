@@ -40,7 +40,6 @@ import mujoco
 import numpy as np
 
 from auvsim import frames
-from mpc.schema import ConfigError, rule, validate
 from auvsim.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
 from auvsim.hydrostatics import HullSections, surface_kernel
@@ -49,6 +48,7 @@ from auvsim.trim import Trim, TrimProblem, solve_trim
 from auvsim.water_inertia import water_inertia_matrix
 from auvsim.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
                              load_hydro_model, vehicle_dir)
+from mpc.schema import ConfigError, rule, validate
 
 __all__ = ["Vehicle", "VehicleVariant", "VehicleDiverged", "TimestepError", "MarineState", "Trim",
            "DEFAULT_SCENE", "MAX_TIMESTEP_S"]
