@@ -42,7 +42,7 @@ def test_a_renamed_key_is_one_line_naming_its_new_name(scenario_file) -> None:
         load_scenario(path)
     msg = str(err.value)
     assert "\n" not in msg and str(path) in msg
-    assert "'plant.buoyancy_offset_N'" in msg and "'plant.excess_weight_N'" in msg
+    assert "plant.buoyancy_offset_N: renamed" in msg and "'plant.excess_weight_N'" in msg
     with pytest.raises(ScenarioError, match="use 'plant.excess_weight_N'"):
         Scenario().with_values({"plant.buoyancy_offset_N": 10.0})
 
@@ -85,10 +85,16 @@ def test_with_values_validates_and_replaces() -> None:
         s.with_values({"plant.nope": 1.0})
 
 
+#: configurations of the analysis scripts (not scenarios; loaded by their scripts' tests)
+SCRIPT_CONFIGS = {"calibrate_vehicle.toml", "compare_linearization.toml", "derive_default_vehicle.toml"}
+
+
 @pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("*.toml")), ids=lambda p: p.name)
 def test_shipped_scenarios_load(path: Path) -> None:
     if path.name.startswith("controller") or path.parent.name != "configs":
         pytest.skip("controller tuning, not a scenario")
+    if path.name in SCRIPT_CONFIGS:
+        pytest.skip("a script's own configuration (auvsim/config/script_config.py), not a scenario")
     text = tomllib.loads(path.read_text())
     if "sweep" in text or "study" in text:
         pytest.skip("study file, tested with the sweep")
