@@ -1,20 +1,33 @@
 """Closed-loop speed: simulated seconds per wall second, logging off and on, against bare
-``mujoco.mj_step`` on the same vehicle model in the same process.
+``mujoco.mj_step`` on the same vehicle model in the same process, with the cost split by
+component.
 
 Usage::
 
-    python benchmarks/bench_closed_loop.py [--duration 60] [--repeats 3] [--cpu N] [--out FILE.json]
+    python benchmarks/bench_closed_loop.py [--duration 180] [--repeats 3] [--cpu N]
+        [--dt SECONDS] [--convergence] [--out FILE.json]
 
-Rows (all in one process, pinned to one core, so the ratios are side by side):
-  bare mj_step       the vehicle's MjModel stepped by ``mujoco.mj_step`` alone (no project
-                     hydrodynamics, no controller): the floor the issue measures against
-  vehicle alone      the project's vehicle step (added mass, buoyancy, servo) with the plane held
-  closed loop        sensors + Kalman filter + MPC (OSQP) + vehicle, logging off
-  closed loop + rrd  the same, with the recording streamed to a file AS THE RUN GOES (every
-                     50 samples sent and flushed, as depth_change.py does), file closed
+Rows (all in one process, pinned to one core, so the ratios are side by side; best of
+``--repeats``, the rows interleaved repeat by repeat so that a load change hits them alike):
+  bare mj_step (py loop)  the vehicle's MjModel stepped by ``mujoco.mj_step`` one call per
+                          step from Python (no project hydrodynamics, no controller)
+  bare mj_step (nstep)    the same in one ``mj_step(m, d, nstep=N)`` call: MuJoCo's own floor
+  vehicle alone           the project's vehicle step (its compiled loop: hydrodynamics,
+                          hydrostatics, servo rate limit, water ramp) with the plane held and
+                          the speed hold on, in control-sample chunks as the closed loop runs it
+  closed loop             sensors + Kalman filter + MPC + vehicle, logging off
+    of which controller   the controller's ``step`` (the run's own ``step_wall_s``, summed)
+  recording alone         a finished run written to an ``.rrd`` as the run streams it
+                          (batches, flushes, static content, file closed)
+  closed loop + rrd       the closed loop with the recording streamed to a file AS THE RUN
+                          GOES (as depth_change.py does), file closed
 
-Targets: the whole loop, MPC included, at most 3x the bare physics cost (issue 4); the
-closed loop with the recording streamed at least 1,000x real time on one core (issue 12).
+``--dt`` flies another physics step (scenario key ``run.physics_dt_s``); ``--convergence``
+also flies the main job at dt/2 and dt/4 and prints the largest depth and pitch differences,
+the figures any change of the physics step must show.
+
+Target (issue 12): the closed loop with the recording streamed at least 1,000x real time on
+one core. The load average is printed: on a shared machine compare ratios, not rates.
 """
 
 from __future__ import annotations
@@ -31,9 +44,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # one core: no BLAS thread pool
 
 import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from auvsim import hydrodynamics  # noqa: E402
-from auvsim.closed_loop import run_closed_loop  # noqa: E402
+from auvsim.closed_loop import RunResult, run_closed_loop  # noqa: E402
 from auvsim.experiment import (  # noqa: E402
     build_controller, build_plant, config_record, config_text, controller_bounds, controller_config, fly,
     vehicle_drawing,
@@ -44,19 +58,27 @@ from auvsim.scenario import load_scenario  # noqa: E402
 SCENARIO = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "depth_change.toml"
 
 
-def _best(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+def _convergence(scenario, dt: float) -> dict[str, float]:
+    """Largest |depth| and |pitch| differences of the main job at dt, dt/2 against dt/4."""
+    runs = {}
+    for f in (1, 2, 4):
+        sc = scenario.with_values({"run.physics_dt_s": dt / f})
+        runs[f] = run_closed_loop(sc, build_plant(sc), build_controller(sc), seed=0)
+    ref = runs[4].signals
+    out = {}
+    for f in (1, 2):
+        s = runs[f].signals
+        out[f"dt/{f}: max |z - z(dt/4)| m"] = float(np.max(np.abs(s["depth_m"] - ref["depth_m"])))
+        out[f"dt/{f}: max |theta - theta(dt/4)| rad"] = float(np.max(np.abs(s["pitch_rad"] - ref["pitch_rad"])))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
+    ap.add_argument("--duration", type=float, default=180.0, help="simulated seconds per run (the main job's 180)")
     ap.add_argument("--repeats", type=int, default=3, help="repeats; the best is reported")
+    ap.add_argument("--dt", type=float, default=None, help="physics step, s (default: the scene's)")
+    ap.add_argument("--convergence", action="store_true", help="also fly dt/2 and dt/4 and print the differences")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     ap.add_argument("--cpu", type=int, default=None, help="core to pin to (default: the first allowed)")
     args = ap.parse_args(argv)
@@ -64,69 +86,130 @@ def main(argv: list[str] | None = None) -> int:
         cpu = args.cpu if args.cpu is not None else min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cpu})  # threads started from now on (Rerun's writer) share it
 
-    scenario = load_scenario(SCENARIO).with_values({"run.duration_s": args.duration, "plant.kind": "mujoco"})
+    values: dict[str, object] = {"run.duration_s": args.duration, "plant.kind": "mujoco"}
+    if args.dt is not None:
+        values["run.physics_dt_s"] = args.dt
+    scenario = load_scenario(SCENARIO).with_values(values)
     plant = build_plant(scenario)
     vehicle = plant.vehicle
     m, d = vehicle.model, vehicle.data
     n_steps = int(round(args.duration / m.opt.timestep))
+    ctrl = build_controller(scenario)  # built once; every run resets it (set-up timed below)
+    per_sample = int(round(ctrl.Ts / m.opt.timestep))
 
-    # Bare mj_step on the same model: same state, no project callbacks.
-    def bare() -> None:
-        hydrodynamics.unregister(m)  # MuJoCo's own physics only (its fluid model included)
+    def bare(nstep: bool) -> float:
+        hydrodynamics.unregister(m)  # MuJoCo's own physics only
         try:
             mujoco.mj_resetData(m, d)
             d.qpos[2] = -20.0
-            for _ in range(n_steps):
-                mujoco.mj_step(m, d)
+            t0 = time.perf_counter()
+            if nstep:
+                mujoco.mj_step(m, d, nstep=n_steps)
+            else:
+                for _ in range(n_steps):
+                    mujoco.mj_step(m, d)
+            return time.perf_counter() - t0
         finally:
             hydrodynamics.register(vehicle.hydro)
 
-    def vehicle_alone() -> None:
+    def vehicle_alone() -> float:
         vehicle.reset(depth_m=20.0, speed_mps=scenario.plant.speed_mps)
-        vehicle.step(n_steps)
-
-    ctrl = build_controller(scenario)  # built once; every run resets it (setup timed below)
+        vehicle.set_speed_hold(True)
+        t0 = time.perf_counter()
+        for _ in range(n_steps // per_sample):
+            vehicle.step(per_sample)
+        return time.perf_counter() - t0
 
     cfg = controller_config(scenario)
     text = config_text(config_record(scenario, {"mpc": cfg}))
     drawing = vehicle_drawing()
     bounds = controller_bounds(cfg, tuple(ctrl.model.output_names))
+    last: list[RunResult] = []
 
-    def closed_loop(record: bool) -> None:
-        if not record:
-            run_closed_loop(scenario, plant, ctrl, seed=0)
-            return
+    def recorder(tmp: str) -> Recorder:
+        rec = Recorder(Path(tmp) / "r.rrd", duration_s=args.duration, first_manoeuvre_s=scenario.reference.steps[0][0])
+        rec.log_config(text)
+        rec.log_static(drawing, bounds)
+        return rec
+
+    def closed_loop() -> float:
+        t0 = time.perf_counter()
+        last[:] = [run_closed_loop(scenario, plant, ctrl, seed=0)]
+        return time.perf_counter() - t0
+
+    def closed_loop_rrd() -> float:
         with tempfile.TemporaryDirectory() as tmp:
-            rec = Recorder(Path(tmp) / "r.rrd", duration_s=args.duration,
-                           first_manoeuvre_s=scenario.reference.steps[0][0])
-            rec.log_config(text)
-            rec.log_static(drawing, bounds)
-            fly(scenario, plant, ctrl, seed=0, recorder=rec)  # streamed and flushed every 50 samples
+            t0 = time.perf_counter()
+            rec = recorder(tmp)
+            fly(scenario, plant, ctrl, seed=0, recorder=rec)  # streamed as the run goes
             rec.close()
+            return time.perf_counter() - t0
 
-    setup = _best(lambda: build_controller(scenario), args.repeats)
-    rows = {
-        "bare mj_step": _best(bare, args.repeats),
-        "vehicle alone": _best(vehicle_alone, args.repeats),
-        "closed loop": _best(lambda: closed_loop(False), args.repeats),
-        "closed loop + rrd": _best(lambda: closed_loop(True), args.repeats),
+    def recording_alone() -> float:
+        """The recording of a finished run, sent in the batches fly() uses."""
+        result = last[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rec = recorder(tmp)
+            send_every = 250
+            for k0 in range(0, result.n_samples, send_every):
+                rec.log_samples(result, k0, min(k0 + send_every, result.n_samples))
+                rec.flush(every_s=0.2)
+            rec.log_track(result)
+            rec.close()
+            return time.perf_counter() - t0
+
+    def setup() -> float:
+        t0 = time.perf_counter()
+        build_controller(scenario)
+        return time.perf_counter() - t0
+
+    cases = {
+        "bare mj_step (py loop)": lambda: bare(False),
+        "bare mj_step (nstep)": lambda: bare(True),
+        "vehicle alone": vehicle_alone,
+        "closed loop": closed_loop,
+        "recording alone": recording_alone,
+        "closed loop + rrd": closed_loop_rrd,
     }
-    base = rows["bare mj_step"]
-    print(f"{args.duration:.0f} s simulated, physics dt {m.opt.timestep * 1e3:.1f} ms, "
-          f"control Ts {build_controller(scenario).Ts * 1e3:.0f} ms; best of {args.repeats}")
-    print(f"{'':20s} {'wall s':>8s} {'sim s / wall s':>15s} {'x bare':>7s}")
-    for name, wall in rows.items():
-        print(f"{name:20s} {wall:8.3f} {args.duration / wall:15.1f} {wall / base:7.2f}")
-    print(f"controller set-up (once per run in a study: OSQP set-up, Kalman DARE): {setup * 1e3:.1f} ms")
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    ctrl_times: list[float] = []
+    setups: list[float] = []
+    load0 = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    for _ in range(args.repeats):
+        for name, fn in cases.items():
+            times[name].append(fn())
+            if name == "closed loop":
+                ctrl_times.append(float(np.sum(last[0].signals["step_wall_s"])))
+        setups.append(setup())
+    load1 = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    rows = {k: min(v) for k, v in times.items()}
+    rows["  of which controller"] = min(ctrl_times)
+    base = rows["bare mj_step (py loop)"]
+    print(f"{args.duration:.0f} s simulated, physics dt {m.opt.timestep * 1e3:.3g} ms ({n_steps} steps), "
+          f"control Ts {ctrl.Ts * 1e3:.0f} ms; best of {args.repeats}, rows interleaved")
+    print(f"{'':24s} {'wall s':>8s} {'sim s / wall s':>15s} {'x bare (py loop)':>17s}")
+    order = ["bare mj_step (py loop)", "bare mj_step (nstep)", "vehicle alone", "closed loop", "  of which controller",
+             "recording alone", "closed loop + rrd"]
+    for name in order:
+        wall = rows[name]
+        print(f"{name:24s} {wall:8.3f} {args.duration / wall:15.1f} {wall / base:17.2f}")
+    print(f"controller set-up (once per run in a study): {min(setups) * 1e3:.1f} ms")
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "all"
-    print(f"pinned to cpu {cpus}; closed loop + rrd (streamed): {args.duration / rows['closed loop + rrd']:.0f}x "
-          f"real time (target >= 1000x)")
+    print(f"pinned to cpu {cpus}; load average before {load0[0]:.2f}, after {load1[0]:.2f} "
+          f"(1 min; {os.cpu_count()} cores)")
+    print(f"closed loop + rrd (streamed): {args.duration / rows['closed loop + rrd']:.0f}x real time (target >= 1000x)")
+    conv = _convergence(scenario, float(m.opt.timestep)) if args.convergence else None
+    if conv:
+        for k, v in conv.items():
+            print(f"convergence, main job, {k}: {v:.3g}")
     if args.out:
         args.out.write_text(json.dumps({
-            "duration_s": args.duration, "physics_dt_s": m.opt.timestep,
-            "wall_s": rows, "ratio_to_bare": {k: v / base for k, v in rows.items()},
-            "controller_setup_s": setup,
-            "statistic": f"best of {args.repeats}",
+            "duration_s": args.duration, "physics_dt_s": float(m.opt.timestep),
+            "wall_s": rows, "ratio_to_bare_py_loop": {k: v / base for k, v in rows.items()},
+            "realtime_factor": {k: args.duration / v for k, v in rows.items()},
+            "controller_setup_s": min(setups), "load_average_1min": [load0[0], load1[0]],
+            "convergence": conv, "statistic": f"best of {args.repeats}, interleaved",
         }, indent=2) + "\n")
     return 0
 
