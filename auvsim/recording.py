@@ -28,8 +28,11 @@ Depth is plotted as ``-z`` so that a dive goes down as in the PNGs (the view say
 from __future__ import annotations
 
 import argparse
+import array
 import atexit
 import ctypes
+import errno
+import fcntl
 import math
 import os
 import shutil
@@ -38,6 +41,8 @@ import socket
 import subprocess
 import sys
 import tempfile
+import termios
+import threading
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -328,6 +333,102 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
         pass
 
 
+class _FileWriter:
+    """Drains a named pipe into one or more files, in a thread of its own.
+
+    Rerun's FileSink writes the encoded stream into ``pipe``; this thread copies it into
+    ``targets``. A write error (a full disk) is kept in ``error`` and the pipe goes on being
+    drained (the data is dropped), so the sink never blocks or fails and closing it never
+    hangs. ``drained`` waits until everything written to the pipe so far is in the files.
+    """
+
+    def __init__(self, targets: Sequence[Path]) -> None:
+        self.error: OSError | None = None
+        self._dir = Path(tempfile.mkdtemp(prefix="auvsim-rrd-"))
+        self.pipe = self._dir / "recording.pipe"
+        os.mkfifo(self.pipe, 0o600)
+        self._files: list[Any] = []
+        try:
+            for target in targets:
+                target.parent.mkdir(parents=True, exist_ok=True)
+                self._files.append(open(target, "wb"))  # noqa: SIM115 - closed by the thread
+        except OSError:
+            self.abandon()
+            raise
+        self._lock = threading.Condition()
+        self._idle = True
+        self._eof = False
+        self._thread = threading.Thread(target=self._run, name="auvsim-rrd-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        fd = os.open(self.pipe, os.O_RDONLY)  # returns once the sink has opened its end
+        try:
+            while True:
+                with self._lock:
+                    self._idle = True
+                    self._lock.notify_all()
+                data = os.read(fd, 1 << 20)
+                if not data:
+                    break
+                with self._lock:
+                    self._idle = False
+                if self.error is None:
+                    try:
+                        for f in self._files:
+                            f.write(data)
+                            f.flush()
+                    except OSError as exc:
+                        self.error = exc
+        finally:
+            os.close(fd)
+            for f in self._files:
+                try:
+                    f.close()
+                except OSError as exc:
+                    self.error = self.error or exc
+            with self._lock:
+                self._eof = True
+                self._lock.notify_all()
+
+    def drained(self, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s``) until the pipe is empty and its last read written."""
+        t_end = time.monotonic() + timeout_s
+        with self._lock:
+            while not self._eof:
+                if self._idle and _pipe_pending(self.pipe) == 0:
+                    return True
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._lock.wait(min(left, 0.01))
+        return True
+
+    def finish(self, timeout_s: float) -> bool:
+        """After the sink closed its end: wait for the thread to write the rest and close."""
+        self._thread.join(timeout_s)
+        done = not self._thread.is_alive()
+        if done:
+            shutil.rmtree(self._dir, ignore_errors=True)
+        return done
+
+    def abandon(self) -> None:
+        for f in self._files:
+            f.close()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def _pipe_pending(pipe: Path) -> int:
+    """Bytes waiting in a named pipe (FIONREAD on a non-blocking read end)."""
+    fd = os.open(pipe, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        buf = array.array("i", [0])
+        fcntl.ioctl(fd, termios.FIONREAD, buf)
+        return int(buf[0])
+    finally:
+        os.close(fd)
+
+
 class Recorder:
     """Writes one run (or several overlaid) to ``path`` (``.rrd``), and optionally live.
 
@@ -376,14 +477,19 @@ class Recorder:
         self._bp = blueprint(self.prefixes, duration_s, self.track_exaggeration, first_manoeuvre_s=first_manoeuvre_s)
         rid = recording_id or os.urandom(8).hex()
         self.rec = rr.RecordingStream(APP_ID, recording_id=rid)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        sinks = [rr.FileSink(str(self.path))]
-        if save is not None:
-            Path(save).parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(save)))
+        # Rerun's FileSink writes into a pipe that _FileWriter drains into the file(s): that
+        # sink's writer thread exits on a write error (a full disk) and leaves a queued flush
+        # unanswered, so the next flush without a timeout (``disconnect``, Rerun's own at
+        # exit) would wait for ever. Here the sink never sees the disk; a failed write is an
+        # OSError in _FileWriter, reported by the next flush, and the pipe keeps draining.
+        targets = [self.path] + ([Path(save)] if save is not None else [])
         try:
-            self.rec.set_sinks(*sinks, default_blueprint=self._bp)
+            self._writer = _FileWriter(targets)
+            self.rec.set_sinks(rr.FileSink(str(self._writer.pipe)), default_blueprint=self._bp)
+        except OSError as exc:
+            raise self._file_error(exc) from None
         except RuntimeError as exc:
+            self._writer.abandon()
             raise self._file_error(exc) from None
         self.live: rr.RecordingStream | None = None
         self._live_kind = live.kind if live else None
@@ -516,15 +622,29 @@ class Recorder:
         if self._live_kind == "serve" or not keep_viewer:
             self._stop_process()
 
-    # ------------------------------------------------------------------ file errors
+    # ------------------------------------------------------------------ the file
+    def _write_out(self, timeout_s: float) -> None:
+        """Push what was logged through the pipe to the file(s), waiting at most
+        ``timeout_s``; a failed write (a full disk) or a timeout is a :class:`RecordingError`."""
+        t_end = time.monotonic() + timeout_s
+        try:
+            self.rec.flush(timeout_sec=timeout_s)  # encoded and in the pipe
+        except RuntimeError as exc:
+            raise self._file_error(exc) from None
+        if not self._writer.drained(max(0.0, t_end - time.monotonic())):
+            raise self._file_error(TimeoutError(f"the file writer did not take the data within {timeout_s:g} s"))
+        if self._writer.error is not None:
+            raise self._file_error(self._writer.error)
+
     def _file_error(self, exc: BaseException) -> RecordingError:
         size = self.path.stat().st_size if self.path.exists() else 0
         try:
             free = shutil.disk_usage(self.path.parent).free
         except OSError:
             free = None
-        text = str(exc)
-        if (free is not None and free < 1 << 20) or "No space left" in text:
+        text = (exc.strerror or str(exc)) if isinstance(exc, OSError) else str(exc)
+        no_space = isinstance(exc, OSError) and exc.errno == errno.ENOSPC
+        if no_space or (free is not None and free < 1 << 20) or "No space left" in text:
             return RecordingError(f"{self.path}: disk full (no space left on device); the recording stops at "
                                   f"{size} bytes")
         return RecordingError(f"{self.path}: the recording could not be written ({text}); it stops at {size} bytes")
@@ -536,10 +656,7 @@ class Recorder:
         if every_s > 0 and now - self._last_flush < every_s:
             return
         self._last_flush = now
-        try:
-            self.rec.flush(timeout_sec=timeout_s)
-        except RuntimeError as exc:
-            raise self._file_error(exc) from None
+        self._write_out(timeout_s)
         if self.live is not None:
             if self.process is not None and self.process.poll() is not None:  # our viewer/server is gone
                 self._drop_live(RuntimeError(f"the Rerun process exited with status {self.process.returncode}"))
@@ -565,10 +682,14 @@ class Recorder:
         self._closed = True
         err: RecordingError | None = None
         try:
-            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except RuntimeError as exc:
-            err = self._file_error(exc)
-        self.rec.disconnect()
+            self._write_out(FLUSH_TIMEOUT_S)
+        except RecordingError as exc:
+            err = exc
+        self.rec.disconnect()  # writes the footer into the pipe: never waits on the disk
+        if not self._writer.finish(FLUSH_TIMEOUT_S) and err is None:
+            err = self._file_error(TimeoutError(f"the file writer did not finish within {FLUSH_TIMEOUT_S:g} s"))
+        if err is None and self._writer.error is not None:
+            err = self._file_error(self._writer.error)
         if self.live is not None:
             try:
                 self.live.flush(timeout_sec=5.0)

@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import textwrap
 import time
 import warnings
 from pathlib import Path
@@ -227,10 +228,11 @@ def _can_mount_tmpfs(tmp: Path) -> bool:
     return r.returncode == 0
 
 
-# Slow and out of the default run: under heavy CPU contention the child has twice stalled
-# until the 200 s kill (an intermittent hang on the full-disk path still to be found; see the
-# closing note of the session that marked it). Run it with ``pytest -m slow tests/test_failure_paths.py``.
-@pytest.mark.slow
+# A full disk used to hang the run under CPU load: Rerun's FileSink writer thread exits on a
+# write error and leaves a flush queued behind the failing write unanswered, so the next flush
+# without a timeout (``disconnect``, Rerun's own at exit) waited for ever; the more the writer
+# lagged (load), the likelier a flush was queued. The recorder now gives the sink a pipe that
+# it drains into the file itself (auvsim.recording._FileWriter), so the sink never sees the disk.
 def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
     disk = tmp_path / "disk"
     disk.mkdir()
@@ -319,3 +321,35 @@ def test_other_experiment_scripts_give_one_line_errors(tmp_path: Path) -> None:
                         str(tmp_path / "missing.xml"), "--debug"], capture_output=True, text=True, timeout=120,
                        env=_env())
     assert r.returncode == 2 and "Traceback" in r.stderr
+
+
+def test_a_failing_file_write_is_named_and_nothing_waits_for_ever(tmp_path: Path) -> None:
+    """/dev/full fails every write with ENOSPC: the flush names the disk, close() and the
+    interpreter's exit (Rerun's atexit disconnect) return at once, in a process of its own."""
+    if not Path("/dev/full").exists():
+        pytest.skip("needs /dev/full")
+    code = textwrap.dedent("""
+        import sys, time
+        import numpy as np
+        import rerun as rr
+        from auvsim.recording import Recorder, RecordingError
+        rec = Recorder("/dev/full", duration_s=10.0)
+        rec.log_config("a = 1")
+        t = np.arange(1000) * 0.01
+        rec._cols("plots/depth/actual", [rr.TimeColumn("time", duration=t)], rr.Scalars.columns(scalars=t))
+        t0 = time.monotonic()
+        for call in (rec.flush, rec.close):
+            try:
+                call()
+                print(call.__name__, "no error")
+            except RecordingError as exc:
+                print(call.__name__, "error:", exc)
+        print(f"took {time.monotonic() - t0:.1f} s")
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=_env(), cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("flush error: /dev/full: disk full"), r.stdout
+    assert lines[1].startswith("close error: /dev/full: disk full"), r.stdout
+    assert float(lines[2].split()[1]) < 20.0
+    _no_traceback(r.stderr)
