@@ -261,11 +261,18 @@ def blueprint(
         ),
         row_shares=[3, 2],
     )
-    # Rerun 0.46's blueprint cannot place the time cursor (the viewer starts at the first
-    # sample); the plots show the whole run instead, and the first manoeuvre's time is in
-    # the "About" tab. (A time selection was tried: the web viewer showed it elsewhere.)
+    # Rerun's blueprint has no time-cursor field (rerun.io/docs, "Control playback"; 0.46's
+    # TimePanel has no play state either), so the first manoeuvre's time is in the "About"
+    # tab. A viewer-URL ``#when=time@10s`` fragment, on the data URL or on the page URL, did
+    # not move the web viewer's cursor (rerun-sdk 0.46.1, headless Chromium).
     time_panel = rrb.TimePanel(timeline=TIMELINE)
     return rrb.Blueprint(rrb.Horizontal(side, plots, column_shares=[2, 3]), time_panel, collapse_panels=True)
+
+
+def web_viewer_url(web_port: int, data_url: str) -> str:
+    """The web viewer on 127.0.0.1:``web_port`` opening ``data_url`` (an ``.rrd`` over HTTP
+    or a ``rerun+http`` gRPC URL)."""
+    return f"http://127.0.0.1:{web_port}/?url={data_url}"
 
 
 # ------------------------------------------------------------------- live viewers
@@ -576,7 +583,7 @@ class Recorder:
             return
         self.url = f"rerun+http://127.0.0.1:{grpc}/proxy"
         if web is not None:
-            self.web_url = f"http://127.0.0.1:{web}/?url={self.url}"
+            self.web_url = web_viewer_url(web, self.url)
         stream.connect_grpc(self.url, default_blueprint=self._bp)
         self.live = stream
 

@@ -24,13 +24,12 @@ import sys
 import tempfile
 import threading
 import time
-import urllib.parse
 import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from auvsim.recording import free_port, rerun_executable  # noqa: E402
+from auvsim.recording import free_port, rerun_executable, web_viewer_url  # noqa: E402
 
 
 def _serve_file(path: Path) -> http.server.ThreadingHTTPServer:
@@ -120,9 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         _wait_http(f"http://127.0.0.1:{cdp}/json/version", 60)
         targets = json.loads(_wait_http(f"http://127.0.0.1:{cdp}/json/list", 10))
         page = next(t for t in targets if t.get("type") == "page")
-        src = urllib.parse.quote(f"http://127.0.0.1:{files.server_address[1]}/{args.rrd.name}", safe="")
-        png = asyncio.run(_capture(page["webSocketDebuggerUrl"], f"http://127.0.0.1:{web}/?url={src}", args.wait,
-                                   width, height))
+        page_url = web_viewer_url(web, f"http://127.0.0.1:{files.server_address[1]}/{args.rrd.name}")
+        print(f"opening {page_url}")
+        png = asyncio.run(_capture(page["webSocketDebuggerUrl"], page_url, args.wait, width, height))
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_bytes(png)
         print(f"wrote {args.out} ({len(png)} bytes)")

@@ -168,10 +168,11 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
         if summary:
             print(summary, file=text_out)
         print(f"{status.value}: wrote {final}" + (f" ({error})" if error else ""), file=text_out)
-        if status is RunStatus.COMPLETED and recorder.web_url:
-            print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
-            recorder.wait_serving(stop)
-        recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
+        if recorder is not None:  # None: the recording could not be started (named above)
+            if status is RunStatus.COMPLETED and recorder.web_url:
+                print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
+                recorder.wait_serving(stop)
+            recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
     return {RunStatus.COMPLETED: ExitCode.OK, RunStatus.DIVERGED: ExitCode.DIVERGED,
             RunStatus.INTERRUPTED: ExitCode.INTERRUPTED}.get(status, ExitCode.FAILED)
 

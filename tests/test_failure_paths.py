@@ -353,3 +353,29 @@ def test_a_failing_file_write_is_named_and_nothing_waits_for_ever(tmp_path: Path
     assert lines[1].startswith("close error: /dev/full: disk full"), r.stdout
     assert float(lines[2].split()[1]) < 20.0
     _no_traceback(r.stderr)
+
+
+def test_a_recording_that_cannot_start_fails_the_run_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The recording's file cannot even be opened (here: no pipe can be made for it): exit 1,
+    one error line naming it, OUT.incomplete/ with the configuration, no traceback."""
+    import errno
+    import importlib.util
+
+    import auvsim.recording as recording
+
+    def no_pipe(*_a: object, **_k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(recording.os, "mkfifo", no_pipe)
+    spec = importlib.util.spec_from_file_location("depth_change_norec", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "run"
+    rc = mod.main(["--out", str(out), "--plant", "paper", "--scenario", str(PAPER), "--duration", "2",
+                   "--headless", "--no-comparison"])
+    captured = capsys.readouterr()
+    assert rc == 1, captured.out + captured.err
+    _no_traceback(captured.err)
+    assert "disk full" in captured.out + captured.err and "recording.rrd" in captured.out + captured.err
+    assert not out.exists() and (tmp_path / "run.incomplete" / "config.toml").is_file()
