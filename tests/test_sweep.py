@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvsim.study import (ResultStore, RunRecord, RunStatus, StudyError, SweepError, load_records, load_study,
+from auvsim.study import (ResultStore, RunRecord, RunStatus, StudyError, SweepError, load_study,
                           monte_carlo_samples, run_id, run_sweep, study_from_mapping, write_outputs)
 from auvsim.study.tables import scalar_metrics
 
