@@ -18,29 +18,24 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from auvsim.cli import InputError
-from auvsim.config.scenario import ScenarioError, _build, read_toml
+from auvsim.config.scenario import ScenarioError, read_toml
+from mpc.schema import build, fail
 
-__all__ = ["config_from_mapping", "load_script_config", "value_range"]
+__all__ = ["config_from_mapping", "load_script_config"]
 
 T = TypeVar("T")
-
-
-def value_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
-    """Field metadata of a number's allowed range [lo, hi] (``lo_open``: lo itself excluded),
-    as the scenario engine reads it."""
-    return {"min": lo, "max": hi, "lo_open": lo_open}
 
 
 def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str) -> None:
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        if f.metadata.get("internal"):
+        if f.metadata.get("internal"):  # mpc.schema.INTERNAL
             continue
         key = f"{prefix}{f.name}"
         no_default = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if f.name not in data:
             if no_default:
-                raise ScenarioError(f"{source}: missing key {key!r}")
+                raise fail(ScenarioError, source, key.rstrip("."), "missing (this key has no default)")
             continue
         tp = hints[f.name]
         if dataclasses.is_dataclass(tp) and isinstance(data[f.name], Mapping):
@@ -52,7 +47,7 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T
     :class:`~auvsim.config.scenario.ScenarioError` naming ``source`` and the key."""
     _check_required(cls, data, source, "")
     try:
-        cfg = _build(cls, data, source, "")
+        cfg = build(cls, data, source, "", ScenarioError)
     except ScenarioError:
         raise
     except ValueError as exc:  # a check across keys in the dataclass's __post_init__

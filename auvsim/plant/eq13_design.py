@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from auvsim.plant import frames
-from auvsim.config.script_config import value_range
+from mpc.schema import INTERNAL, rule
 from auvsim.plant.calibration.derivatives import required_force_matrices
 from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
 
@@ -130,9 +130,9 @@ class DerivationConfig:
         speed_mps: U, m/s. vehicle: the folder of models/ derived.
     """
 
-    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
+    speed_mps: float = field(metadata=rule(0.0, lo_open=True))
     vehicle: str
-    source: str = field(default="", metadata={"internal": True})
+    source: str = field(default="", metadata=INTERNAL)
 
 
 def rigid_mass_uwq(spec: mujoco.MjSpec) -> tuple[np.ndarray, float, float]:

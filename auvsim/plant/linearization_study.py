@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
-from auvsim.config.script_config import value_range
+from mpc.schema import INTERNAL, rule
 from auvsim.plant.linearize import (
     ModelSummary,
     VehicleLinearization,
@@ -53,13 +53,13 @@ class ComparisonConfig:
         scene: scene MJCF of a vehicle outside models/ (not with ``vehicle``).
     """
 
-    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
-    depth_m: float = field(metadata=value_range(1.0, lo_open=True))
-    step_rad: float = field(metadata=value_range(-0.5, 0.5))
-    step_duration_s: float = field(metadata=value_range(0.0, lo_open=True))
+    speed_mps: float = field(metadata=rule(0.0, lo_open=True))
+    depth_m: float = field(metadata=rule(1.0, lo_open=True))
+    step_rad: float = field(metadata=rule(-0.5, 0.5))
+    step_duration_s: float = field(metadata=rule(0.0, lo_open=True))
     vehicle: str | None = None
     scene: str | None = None
-    source: str = field(default="", metadata={"internal": True})
+    source: str = field(default="", metadata=INTERNAL)
 
     def __post_init__(self) -> None:
         if self.vehicle is not None and self.scene is not None:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.config.script_config import value_range
+from mpc.schema import INTERNAL, rule
 from auvsim.plant.linearize import (
     VehicleLinearization,
     linearize_at_state,
@@ -56,9 +56,9 @@ __all__ = ["CalibrationStudy", "CalibrationStudyConfig", "StartDesign", "calibra
 class StartDesign:
     """The design the fit starts from and takes every unfitted field from (``AUVDesign`` fields)."""
 
-    length_m: float = field(metadata=value_range(0.0, lo_open=True))
-    diameter_m: float = field(metadata=value_range(0.0, lo_open=True))
-    plane_thickness_ratio: float = field(metadata=value_range(0.0, 1.0, lo_open=True))
+    length_m: float = field(metadata=rule(0.0, lo_open=True))
+    diameter_m: float = field(metadata=rule(0.0, lo_open=True))
+    plane_thickness_ratio: float = field(metadata=rule(0.0, 1.0, lo_open=True))
 
 
 @dataclass(frozen=True)
@@ -81,20 +81,20 @@ class CalibrationStudyConfig:
         buoyancy_offsets: net buoyancy / weight of the sweep at ``speed_mps``.
     """
 
-    speed_mps: float = field(metadata=value_range(0.0, lo_open=True))
-    depth_m: float = field(metadata=value_range(1.0, lo_open=True))
-    starts: int = field(metadata=value_range(1))
-    seed: int = field(metadata=value_range(0))
-    pole_weight: float = field(metadata=value_range(0.0))
-    io_weight: float = field(metadata=value_range(0.0))
-    lengths_m: tuple[float, ...] = field(metadata=value_range(0.0, lo_open=True))
+    speed_mps: float = field(metadata=rule(0.0, lo_open=True))
+    depth_m: float = field(metadata=rule(1.0, lo_open=True))
+    starts: int = field(metadata=rule(1))
+    seed: int = field(metadata=rule(0))
+    pole_weight: float = field(metadata=rule(0.0))
+    io_weight: float = field(metadata=rule(0.0))
+    lengths_m: tuple[float, ...] = field(metadata=rule(0.0, lo_open=True))
     start_design: StartDesign
     baseline_vehicle: str
     offnominal: bool
-    speeds_mps: tuple[float, ...] = field(metadata=value_range(0.0, lo_open=True))
-    pitch_offsets_deg: tuple[float, ...] = field(metadata=value_range(-45.0, 45.0))
-    buoyancy_offsets: tuple[float, ...] = field(metadata=value_range(-0.5, 0.5))
-    source: str = field(default="", metadata={"internal": True})
+    speeds_mps: tuple[float, ...] = field(metadata=rule(0.0, lo_open=True))
+    pitch_offsets_deg: tuple[float, ...] = field(metadata=rule(-45.0, 45.0))
+    buoyancy_offsets: tuple[float, ...] = field(metadata=rule(-0.5, 0.5))
+    source: str = field(default="", metadata=INTERNAL)
 
     def provenance_record(self, source_scene: Path | str) -> dict[str, Any]:
         """The run's resolved settings for ``config.toml`` (``source_scene``: the baseline
