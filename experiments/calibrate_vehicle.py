@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     from auvsim.config.script_config import load_script_config
     from auvsim.plant.calibration.study import CalibrationStudyConfig, run_calibration_study
-    from auvsim.provenance import write_provenance
+    from auvsim.results.provenance import write_provenance
     from auvsim.results.model_reports import write_calibration_study
 
     options = {"--starts": args.starts, "--seed": args.seed, "--pole-weight": args.pole_weight,

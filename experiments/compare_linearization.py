@@ -13,7 +13,7 @@ differences, poles, zeros, steady-state gains, the linearisation cross-checks),
 Models compared (``auvsim.plant.linearization_study``): eq. 13 as printed (U = 5 m/s; at
 another ``--speed`` also eq. 13 carried to that speed through eq. 5's structure), the
 vehicle's linearisation (continuous Jacobian of MuJoCo's dynamics, plane angle as input, see
-``auvsim.linearize``), and the closed-form model of ``auvsim.plant.calibration`` for the same
+``auvsim.plant.linearize``), and the closed-form model of ``auvsim.plant.calibration`` for the same
 compiled vehicle (a consistency check; ellipsoid fluid model only).
 """
 
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     from auvsim.config.script_config import load_script_config
     from auvsim.plant.linearization_study import ComparisonConfig, compare_with_eq13, load_vehicle, provenance_record
-    from auvsim.provenance import write_provenance
+    from auvsim.results.provenance import write_provenance
     from auvsim.results.model_reports import write_comparison
 
     options = {"--speed": args.speed, "--depth": args.depth, "--vehicle": args.vehicle, "--scene": args.scene,

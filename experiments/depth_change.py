@@ -36,7 +36,9 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "depth_change.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_SCENARIO = CONFIG_DIR / "depth_change.toml"
 #: entity root of the comparison run on the eq. 13 plant (sorts after the main run's "plots")
 COMPARISON_PREFIX = "vs_eq13/"
 
@@ -53,14 +55,15 @@ SCENARIO_OPTIONS: dict[str, tuple[str, str]] = {
 def build_parser() -> argparse.ArgumentParser:
     """The command line (other options are added here, e.g. by other scripts' parsers)."""
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.recording import add_rerun_args
+    from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS
+    from auvsim.results.recording import add_rerun_args
 
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
     ap.add_argument("--force", action="store_true", help="replace an existing --out when this run completes")
-    ap.add_argument("--plant", choices=("paper", "linearized", "mujoco"), default=None,
+    ap.add_argument("--plant", choices=PLANT_KINDS, default=None,
                     help="plant to fly (default: the scenario's plant.kind)")
-    ap.add_argument("--controller", choices=("mpc", "mpc_unconstrained", "pid"), default=None,
+    ap.add_argument("--controller", choices=CONTROLLER_KINDS, default=None,
                     help="controller to fly (default: the scenario's controller.kind)")
     ap.add_argument("--duration", type=positive_float("--duration"), default=None,
                     help="simulated time, s (default: the scenario's run.duration_s)")
@@ -84,11 +87,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.experiment import (
-        RunFolder, RunStatus, apply_options, build_controller, build_plant, check_duration, config_record,
-        config_text, controller_bounds_of, fly, load_run_scenario, run_status, vehicle_drawing,
-    )
-    from auvsim.recording import Recorder, live_sink_from_args, track_exaggeration_of
+    from auvsim.results.run_folder import RunFolder, RunStatus, config_record, config_text, run_status
+    from auvsim.sim.factories import (apply_options, build_controller, build_plant, check_duration,
+                                      controller_bounds_of, load_run_scenario, vehicle_drawing)
+    from auvsim.sim.streaming import fly
+    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
 
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     stop = StopRequest()
@@ -168,10 +171,11 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
         if summary:
             print(summary, file=text_out)
         print(f"{status.value}: wrote {final}" + (f" ({error})" if error else ""), file=text_out)
-        if status is RunStatus.COMPLETED and recorder.web_url:
-            print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
-            recorder.wait_serving(stop)
-        recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
+        if recorder is not None:  # None: the recording could not be started (named above)
+            if status is RunStatus.COMPLETED and recorder.web_url:
+                print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
+                recorder.wait_serving(stop)
+            recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
     return {RunStatus.COMPLETED: ExitCode.OK, RunStatus.DIVERGED: ExitCode.DIVERGED,
             RunStatus.INTERRUPTED: ExitCode.INTERRUPTED}.get(status, ExitCode.FAILED)
 
@@ -179,8 +183,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
 def _write_outputs(results: dict[str, Any], out: Path, plant: str, kind: str, status: Any, bounds: Any,
                    scenario: Any, seed: int, controller: Any) -> str:
     """metrics.json, arrays.npz and the PNGs of whatever ran; returns the printed summary."""
-    from auvsim.experiment import save_arrays, truncate_result, write_json
-    from auvsim.metrics import run_metrics
+    from auvsim.results.run_folder import save_arrays, truncate_result, write_json
+    from auvsim.results.metrics import run_metrics
 
     main = results.get("")
     if main is None:
@@ -209,8 +213,8 @@ def _keep_partial(results: dict[str, Any], exc: BaseException, comparison: str) 
 
 
 def _figures(main: Any, ref: Any, plant_name: str, out: Path, bounds: Any) -> None:
-    from auvsim.experiment import truncate_result
-    from auvsim.plots import overlay_depth, paper_figures, prediction_figure
+    from auvsim.results.run_folder import truncate_result
+    from auvsim.results.plots import overlay_depth, paper_figures, prediction_figure
 
     runs = {f"{plant_name} plant": main}
     if ref is not None:
@@ -231,7 +235,7 @@ def _about(scenario: Any, plant: str, kind: str, seed: int) -> str:
 
 
 def _summary(metrics: dict, kind: str, plant: str, scenario: Any, seed: int, bounds: Any, controller: Any) -> str:
-    from auvsim.experiment import summary_table
+    from auvsim.results.run_folder import summary_table
 
     m = metrics["metrics"]
     cols = {f"{plant} plant": m}

@@ -4,7 +4,7 @@
 
 Settings: ``experiments/configs/analysis/derive_default_vehicle.toml`` (``--speed`` overrides its key).
 Compiles models/auv (MjSpec), iterates the plane position and CG height (which change the
-rigid-body mass matrix) with ``auvsim.eq13_design.derive_default_vehicle`` until they settle,
+rigid-body mass matrix) with ``auvsim.plant.eq13_design.derive_default_vehicle`` until they settle,
 and prints the values that models/auv/auv.xml and hydro.toml must hold, with the implied
 physical quantities.  It does not edit the files (one source of truth: the model files;
 tests/test_maneuvering.py checks them against eq. 13, tests/test_calibration.py that they
@@ -24,7 +24,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "analysis" / "der
 def main(argv: list[str] | None = None) -> int:
     from auvsim.cli import ArgumentParser
     from auvsim.config.script_config import load_script_config
-    from auvsim.eq13_design import DerivationConfig, derivation_report, derive_default_vehicle
+    from auvsim.plant.eq13_design import DerivationConfig, derivation_report, derive_default_vehicle
 
     ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="settings TOML (default: %(default)s)")

@@ -3,7 +3,8 @@
 Usage::
 
     python experiments/paper_reproduction.py --out runs/paper [--force] [--duration S] [--seed N]
-        [--scenario experiments/configs/paper_reproduction.toml] [--headless | --serve | ...] [--debug]
+        [--scenario experiments/configs/paper_reproduction.toml] [--controller-config FILE]
+        [--headless | --serve | ...] [--debug]
 
 Writes to ``--out``: figures 5-10 as PNGs (bounds labelled hard or soft), the plane rate
 with its bounds and the slack epsilon, ``metrics.json`` (per controller variant),
@@ -21,7 +22,9 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "paper_reproduction.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
 #: variant name -> (controller kind, controller.toml table)
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -76,7 +79,7 @@ def bound_chatter(constrained, unconstrained, theta_bound: float, t_from: float 
 
 def build_parser() -> argparse.ArgumentParser:
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.recording import add_rerun_args
+    from auvsim.results.recording import add_rerun_args
 
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
@@ -85,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulated time, s (default: scenario's)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise n(t)")
     ap.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO, help="scenario TOML")
+    ap.add_argument("--controller-config", default=None, metavar="FILE",
+                    help="controller file for both variants (scenario key controller.config, e.g. "
+                         "controller_sensor_matched.toml: the estimator told the sensors, no plane chatter "
+                         "on the soft pitch bound)")
     add_rerun_args(ap)
     add_common_args(ap)
     return ap
@@ -98,21 +105,22 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.experiment import (
-        RunFolder, RunStatus, apply_options, build_controller, check_duration, config_record, config_text,
-        controller_bounds, controller_config, fly, paper_plant, run_status, save_arrays, summary_table,
-        vehicle_drawing, write_json,
-    )
-    from auvsim.metrics import run_metrics
-    from auvsim.plots import paper_figures, prediction_figure
-    from auvsim.recording import Recorder, live_sink_from_args, track_exaggeration_of
-    from auvsim.scenario import load_scenario
+    from auvsim.results.run_folder import (RunFolder, RunStatus, config_record, config_text, run_status,
+                                           save_arrays, summary_table, write_json)
+    from auvsim.sim.factories import (apply_options, build_controller, check_duration, controller_bounds,
+                                      controller_config, paper_plant, vehicle_drawing)
+    from auvsim.sim.streaming import fly
+    from auvsim.results.metrics import run_metrics
+    from auvsim.results.plots import paper_figures, prediction_figure
+    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
+    from auvsim.config.scenario import load_scenario
 
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     RunFolder.check(args.out, args.force)
     with reading_inputs():
         scenario = load_scenario(args.scenario)
-        scenario = apply_options(scenario, {"--duration": args.duration}, {"--duration": "run.duration_s"})
+        scenario = apply_options(scenario, {"--duration": args.duration, "--controller-config": args.controller_config},
+                                 {"--duration": "run.duration_s", "--controller-config": "controller.config"})
         configs = {name: controller_config(scenario, table) for name, (_, table) in VARIANTS.items()}
         controllers = {name: build_controller(scenario, kind=kind, variant=table)
                        for name, (kind, table) in VARIANTS.items()}

@@ -16,7 +16,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from auvsim import frames  # noqa: E402
+from auvsim.plant import frames  # noqa: E402
 from auvsim.plant.calibration import (  # noqa: E402
     ENTRY_NAMES,
     AUVDesign,
@@ -129,8 +129,8 @@ def test_eq4_inversion_round_trip() -> None:
 
 # ------------------------------------------------------------------ against the vehicle
 def _analytic_vs_mujoco(scene=None) -> float:
-    from auvsim.linearize import linearize_vehicle
-    from auvsim.vehicle import Vehicle
+    from auvsim.plant.linearize import linearize_vehicle
+    from auvsim.plant.vehicle import Vehicle
 
     v = Vehicle.load("auv_ellipsoid") if scene is None else Vehicle(scene=scene)
     lin = linearize_vehicle(v, U, 20.0)
@@ -317,7 +317,7 @@ def test_mjspec_edit_writes_the_design_numbers(tmp_path) -> None:
 def test_lamb_added_mass_matches_mujocos_virtual_inertia() -> None:
     """Lamb's closed form for a prolate spheroid (eq13_design) and MuJoCo's ellipsoid formula
     (Carlson integrals, calibration) are two derivations of the same added mass."""
-    from auvsim.eq13_design import lamb_spheroid_added_mass
+    from auvsim.plant.eq13_design import lamb_spheroid_added_mass
 
     for a, b in ((1.8218, 0.151816), (1.0, 0.5), (3.0, 0.2)):
         Xud, Zwd, Mqd = lamb_spheroid_added_mass(a, b, 1025.0)
@@ -330,8 +330,8 @@ def test_lamb_added_mass_matches_mujocos_virtual_inertia() -> None:
 def test_derivation_reproduces_the_default_vehicle_files() -> None:
     """The derivation of experiments/derive_default_vehicle.py, run on models/auv, gives the
     numbers those files hold (to the digits written there): the files are its fixed point."""
-    from auvsim.eq13_design import derive_default_vehicle
-    from auvsim.vehicles import load_hydro_model, vehicle_dir
+    from auvsim.plant.eq13_design import derive_default_vehicle
+    from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
 
     d = derive_default_vehicle(5.0)
     spec = mujoco.MjSpec.from_file(str(vehicle_dir("auv") / "scene.xml"))
@@ -346,10 +346,10 @@ def test_derivation_reproduces_the_default_vehicle_files() -> None:
 def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> None:
     from auvsim.cli import InputError
     from auvsim.config.script_config import load_script_config
-    from auvsim.eq13_design import DerivationConfig
+    from auvsim.plant.eq13_design import DerivationConfig
     from auvsim.plant.calibration.study import CalibrationStudyConfig
     from auvsim.plant.linearization_study import ComparisonConfig
-    from auvsim.scenario import ScenarioError
+    from auvsim.config.scenario import ScenarioError
 
     configs = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "analysis"
     cal = load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml",

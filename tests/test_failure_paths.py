@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import textwrap
 import time
 import warnings
 from pathlib import Path
@@ -20,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "experiments" / "depth_change.py"
-PAPER = ROOT / "experiments" / "configs" / "paper_reproduction.toml"
+from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR, REPO_ROOT
+SCRIPT = EXPERIMENTS_DIR / "depth_change.py"
+PAPER = CONFIG_DIR / "paper_reproduction.toml"
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -33,7 +34,7 @@ def _env(**extra: str) -> dict[str, str]:
 
 def _run(*args: str, timeout: float = 240, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout,
-                          env=env or _env(), cwd=ROOT)
+                          env=env or _env(), cwd=REPO_ROOT)
 
 
 def _digest(folder: Path) -> dict[str, str]:
@@ -50,12 +51,6 @@ def _samples(rrd: Path, entity: str = "/plots/depth/actual") -> int:
 
 def _no_traceback(text: str) -> None:
     assert "Traceback" not in text, text
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _listening(port: int) -> bool:
@@ -86,14 +81,16 @@ def test_existing_out_is_refused_with_a_named_error(good_run: Path) -> None:
     assert not list(good_run.parent.glob(".run.*"))  # no temporary folder left behind
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+# SIGTERM is out of the default run (75 s on two busy cores; the same stop path as SIGINT, and
+# SIGTERM handling is also checked by the --serve test): ``pytest -m slow tests/test_failure_paths.py``.
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_an_interrupted_run_keeps_what_ran_and_never_touches_the_good_folder(good_run: Path, sig: int) -> None:
     """Ctrl-C / SIGTERM while a --force run streams: the earlier good folder is untouched,
     OUT.incomplete holds the samples so far (recording and metrics), exit 130, no traceback."""
     before = _digest(good_run)
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--out", str(good_run), "--force", "--plant", "paper",
                              "--scenario", str(PAPER), "--duration", "40000", "--headless", "--no-comparison"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=REPO_ROOT)
     try:
         t_end = time.time() + 120
         while time.time() < t_end:  # wait until samples reach the partial folder's recording
@@ -113,7 +110,7 @@ def test_an_interrupted_run_keeps_what_ran_and_never_touches_the_good_folder(goo
     assert _digest(good_run) == before
     inc = good_run.with_name("run.incomplete")
     prov = json.loads((inc / "provenance.json").read_text())
-    assert prov["status"] == "interrupted" and prov["wall_time_s"] > 0 and prov["cwd"] == str(ROOT)
+    assert prov["status"] == "interrupted" and prov["wall_time_s"] > 0 and prov["cwd"] == str(REPO_ROOT)
     metrics = json.loads((inc / "metrics.json").read_text())
     n = metrics["metrics"]["n_samples"]
     assert 0 < n < 40000 / 0.2 and metrics["status"] == "interrupted"
@@ -156,11 +153,11 @@ def test_a_viewer_that_cannot_start_is_a_warning_and_everything_is_written(tmp_p
         assert (out / name).exists(), name
 
 
-def test_an_unreachable_server_is_a_warning_and_everything_is_written(tmp_path: Path) -> None:
+def test_an_unreachable_server_is_a_warning_and_everything_is_written(tmp_path: Path, free_port) -> None:
     out = tmp_path / "run"
     t0 = time.time()
     r = _run("--out", str(out), "--plant", "paper", "--duration", "10", "--no-comparison", "--connect",
-             "--url", f"rerun+http://127.0.0.1:{_free_port()}/proxy")
+             "--url", f"rerun+http://127.0.0.1:{free_port()}/proxy")
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(warn) == 1 and "no Rerun server answers" in warn[0]
@@ -172,7 +169,7 @@ def test_serve_chooses_free_ports_and_sigterm_leaves_no_rerun_process(tmp_path: 
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--out", str(out), "--plant", "paper", "--duration", "10",
                              "--no-comparison", "--serve"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env(), cwd=ROOT)
+                            env=_env(), cwd=REPO_ROOT)
     lines: list[str] = []
     try:
         t_end = time.time() + 180
@@ -202,7 +199,7 @@ def test_serve_chooses_free_ports_and_sigterm_leaves_no_rerun_process(tmp_path: 
 
 
 def test_a_busy_port_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
-    from auvsim import recording
+    from auvsim.results import recording
 
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
@@ -227,10 +224,11 @@ def _can_mount_tmpfs(tmp: Path) -> bool:
     return r.returncode == 0
 
 
-# Slow and out of the default run: under heavy CPU contention the child has twice stalled
-# until the 200 s kill (an intermittent hang on the full-disk path still to be found; see the
-# closing note of the session that marked it). Run it with ``pytest -m slow tests/test_failure_paths.py``.
-@pytest.mark.slow
+# A full disk used to hang the run under CPU load: Rerun's FileSink writer thread exits on a
+# write error and leaves a flush queued behind the failing write unanswered, so the next flush
+# without a timeout (``disconnect``, Rerun's own at exit) waited for ever; the more the writer
+# lagged (load), the likelier a flush was queued. The recorder now gives the sink a pipe that
+# it drains into the file itself (auvsim.results.recording._FileWriter), so the sink never sees the disk.
 def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
     disk = tmp_path / "disk"
     disk.mkdir()
@@ -244,7 +242,7 @@ def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
                        env=_env(MPLCONFIGDIR=str(tmp_path / "mpl"), HOME=str(tmp_path / "home"),
                                 XDG_CACHE_HOME=str(tmp_path / "cache"), XDG_CONFIG_HOME=str(tmp_path / "config"),
                                 XDG_DATA_HOME=str(tmp_path / "data")),
-                       cwd=ROOT, stdin=subprocess.DEVNULL)
+                       cwd=REPO_ROOT, stdin=subprocess.DEVNULL)
     assert time.time() - t0 < 300
     assert "rc=1" in r.stdout, r.stdout + r.stderr
     assert "run.incomplete" in r.stdout
@@ -253,30 +251,21 @@ def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ bad input
-def _write(tmp_path: Path, text: str) -> Path:
-    p = tmp_path / "s.toml"
-    p.write_text(text)
-    return p
-
-
 @pytest.mark.parametrize(("toml", "extra", "needle"), [
     ("name = 'x'\n[plant\n", [], "not valid TOML"),
     ("name = 'x'\n[plant]\nkind = 'paper'\nspeeed_mps = 3.0\n", [], "speeed_mps"),
     ("name = 'x'\n[plant]\nkind = 'paper'\nspeed_mps = 'fast'\n", [], "plant.speed_mps"),
     (None, [], "scenario file not found"),
-    ("name = 'x'\n[plant]\nkind = 'mujoco'\nspeed_mps = 0.5\nbuoyancy_offset_N = 500.0\n", [], "cannot fly level"),
+    ("name = 'x'\n[plant]\nkind = 'mujoco'\nspeed_mps = 0.5\nexcess_weight_N = 500.0\n", [], "cannot fly level"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n", ["--duration", "0"], "--duration"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n", ["--duration", "0.3"], "--duration 0.3: must be a whole number"),
     ("name = 'x'\n[plant]\nkind = 'paper'\n[controller]\nconfig = 'nope.toml'\n", [], "controller.config"),
 ])
 def test_bad_input_is_one_line_naming_file_and_key(tmp_path: Path, capsys: pytest.CaptureFixture, toml: str | None,
-                                                   extra: list[str], needle: str) -> None:
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("depth_change_bad", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    scenario = _write(tmp_path, toml) if toml is not None else tmp_path / "missing.toml"
+                                                   extra: list[str], needle: str, scenario_file,
+                                                   experiment_script) -> None:
+    mod = experiment_script("depth_change", "depth_change_bad")
+    scenario = scenario_file(toml) if toml is not None else tmp_path / "missing.toml"
     out = tmp_path / "run"
     try:
         rc = mod.main(["--out", str(out), "--scenario", str(scenario), "--headless", *extra])
@@ -294,8 +283,8 @@ def test_bad_input_is_one_line_naming_file_and_key(tmp_path: Path, capsys: pytes
     assert not out.exists() and not list(tmp_path.glob(".run.*"))  # nothing was started
 
 
-def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path) -> None:
-    r = _run("--out", str(tmp_path / "r"), "--scenario", str(_write(tmp_path, "[plant\n")), "--debug", "--headless")
+def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path, scenario_file) -> None:
+    r = _run("--out", str(tmp_path / "r"), "--scenario", str(scenario_file("[plant\n")), "--debug", "--headless")
     assert r.returncode == 2 and "Traceback" in r.stderr and r.stderr.strip().splitlines()[-1].startswith("error:")
     h = _run("--help")
     assert h.returncode == 0
@@ -308,7 +297,7 @@ def test_debug_shows_the_traceback_and_help_lists_exit_codes(tmp_path: Path) -> 
 
 def test_other_experiment_scripts_give_one_line_errors(tmp_path: Path) -> None:
     """compare_linearization.py and calibrate_vehicle.py run under auvsim.cli.guarded."""
-    script = ROOT / "experiments" / "compare_linearization.py"
+    script = EXPERIMENTS_DIR / "compare_linearization.py"
     r = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "cl"), "--scene",
                         str(tmp_path / "missing.xml")], capture_output=True, text=True, timeout=120, env=_env())
     assert r.returncode == 2
@@ -319,3 +308,61 @@ def test_other_experiment_scripts_give_one_line_errors(tmp_path: Path) -> None:
                         str(tmp_path / "missing.xml"), "--debug"], capture_output=True, text=True, timeout=120,
                        env=_env())
     assert r.returncode == 2 and "Traceback" in r.stderr
+
+
+def test_a_failing_file_write_is_named_and_nothing_waits_for_ever(tmp_path: Path) -> None:
+    """/dev/full fails every write with ENOSPC: the flush names the disk, close() and the
+    interpreter's exit (Rerun's atexit disconnect) return at once, in a process of its own."""
+    if not Path("/dev/full").exists():
+        pytest.skip("needs /dev/full")
+    code = textwrap.dedent("""
+        import sys, time
+        import numpy as np
+        import rerun as rr
+        from auvsim.results.recording import Recorder, RecordingError
+        rec = Recorder("/dev/full", duration_s=10.0)
+        rec.log_config("a = 1")
+        t = np.arange(1000) * 0.01
+        rec._cols("plots/depth/actual", [rr.TimeColumn("time", duration=t)], rr.Scalars.columns(scalars=t))
+        t0 = time.monotonic()
+        for call in (rec.flush, rec.close):
+            try:
+                call()
+                print(call.__name__, "no error")
+            except RecordingError as exc:
+                print(call.__name__, "error:", exc)
+        print(f"took {time.monotonic() - t0:.1f} s")
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=_env(), cwd=REPO_ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("flush error: /dev/full: disk full"), r.stdout
+    assert lines[1].startswith("close error: /dev/full: disk full"), r.stdout
+    assert float(lines[2].split()[1]) < 20.0
+    _no_traceback(r.stderr)
+
+
+def test_a_recording_that_cannot_start_fails_the_run_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The recording's file cannot even be opened (here: no pipe can be made for it): exit 1,
+    one error line naming it, OUT.incomplete/ with the configuration, no traceback."""
+    import errno
+    import importlib.util
+
+    import auvsim.results.recording as recording
+
+    def no_pipe(*_a: object, **_k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(recording.os, "mkfifo", no_pipe)
+    spec = importlib.util.spec_from_file_location("depth_change_norec", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "run"
+    rc = mod.main(["--out", str(out), "--plant", "paper", "--scenario", str(PAPER), "--duration", "2",
+                   "--headless", "--no-comparison"])
+    captured = capsys.readouterr()
+    assert rc == 1, captured.out + captured.err
+    _no_traceback(captured.err)
+    assert "disk full" in captured.out + captured.err and "recording.rrd" in captured.out + captured.err
+    assert not out.exists() and (tmp_path / "run.incomplete" / "config.toml").is_file()

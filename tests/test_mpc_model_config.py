@@ -15,8 +15,7 @@ from scipy.linalg import expm
 import mpc
 from mpc import MPCConfig, load_controller_configs, paper_model
 
-ROOT = Path(__file__).resolve().parents[1]
-CONTROLLER_TOML = ROOT / "experiments" / "configs" / "controller.toml"
+from auvsim.paths import CONTROLLER_TOML, REPO_ROOT
 
 
 # ---------------------------------------------------------------------------- model
@@ -77,7 +76,7 @@ def test_mpc_imports_neither_mujoco_nor_auvsim() -> None:
     code = ("import sys, mpc, mpc.simulate, mpc.analysis; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'auvsim', 'rerun')]; "
             "print(bad); sys.exit(1 if bad else 0)")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -133,7 +132,7 @@ def test_broadcasting_of_weights() -> None:
 ])
 def test_bad_configuration_names_the_parameter(kwargs: dict, name: str) -> None:
     args = {"Ts": 0.1, **kwargs}
-    with pytest.raises(ValueError, match=rf"^{name}:"):
+    with pytest.raises(ValueError, match=rf"^MPCConfig: {name}: expected "):
         MPCConfig(**args)
 
 
@@ -171,7 +170,7 @@ def test_from_mapping_errors_name_key_and_source() -> None:
         ({"p": 10}, "Ts"),
     ]
     for d, key in cases:
-        with pytest.raises(ValueError, match=rf"^{key}:.*x\.toml"):
+        with pytest.raises(ValueError, match=rf"^x\.toml: {key}: "):
             MPCConfig.from_mapping(d, source="x.toml")
 
 
@@ -197,7 +196,7 @@ def test_controller_toml_unknown_table_or_key_is_an_error(tmp_path: Path) -> Non
     text = CONTROLLER_TOML.read_text()
     bad = tmp_path / "c.toml"
     bad.write_text(text.replace("\n[constraints]\n", "\n[constraints]\nu_mx = 0.3\n"))
-    with pytest.raises(ValueError, match=r"^u_mx:.*c\.toml"):
+    with pytest.raises(ValueError, match=r"^\S*c\.toml \[mpc\]\+\[constraints\]: u_mx: unknown MPC setting"):
         load_controller_configs(str(bad))
     bad.write_text(text + "\n[estimatr]\nx = 1\n")
     with pytest.raises(ValueError, match="estimatr"):

@@ -1,1 +1,1 @@
-"""Configuration: scenarios and the experiment scripts' TOML files, one validation engine."""
+"""Configuration: the validated scenario schema."""

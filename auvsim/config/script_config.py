@@ -1,7 +1,7 @@
 """A script's TOML configuration, validated by the scenario engine, with command-line overrides.
 
 A script describes its configuration as a frozen dataclass (field types and ``_rng``-style
-range metadata, exactly as :mod:`auvsim.scenario` does); :func:`load_script_config` reads the
+range metadata, exactly as :mod:`auvsim.config.scenario` does); :func:`load_script_config` reads the
 TOML file, checks that every key without a default is present, validates every value with the
 scenario engine (errors name the file and the dotted key) and applies the options given on
 the command line (errors name the option and the key). Defaults live in the TOML file
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from auvsim.cli import InputError
-from auvsim.scenario import ScenarioError, _build, read_toml
+from auvsim.config.scenario import ScenarioError, _build, read_toml
 
 __all__ = ["config_from_mapping", "load_script_config", "value_range"]
 
@@ -49,7 +49,7 @@ def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str
 
 def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T:
     """``cls`` built from TOML-shaped ``data``; a missing, unknown or bad key is a
-    :class:`~auvsim.scenario.ScenarioError` naming ``source`` and the key."""
+    :class:`~auvsim.config.scenario.ScenarioError` naming ``source`` and the key."""
     _check_required(cls, data, source, "")
     try:
         cfg = _build(cls, data, source, "")

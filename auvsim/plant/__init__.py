@@ -1,1 +1,4 @@
-"""The plant side: the vehicle in MuJoCo, its physics, trim, linearisation and calibration."""
+"""The plant side: the MuJoCo vehicles, their hydrodynamics, the linear plants, sensors and water.
+
+Imports mujoco, never rerun.
+"""

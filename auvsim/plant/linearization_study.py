@@ -1,6 +1,6 @@
 """The vehicle's linearisation at trim against the paper's eq. 13 (``experiments/compare_linearization.py``).
 
-:func:`compare_with_eq13` linearises a vehicle (:func:`auvsim.linearize.linearize_vehicle`),
+:func:`compare_with_eq13` linearises a vehicle (:func:`auvsim.plant.linearize.linearize_vehicle`),
 sets it beside eq. 13 as printed (and eq. 13 carried to the speed through eq. 5 when the
 speed is not 5 m/s) and, for the ellipsoid fluid model, beside the closed form of
 :mod:`auvsim.plant.calibration`; it cross-checks the continuous Jacobian against the
@@ -21,7 +21,7 @@ import numpy as np
 from scipy import signal
 
 from auvsim.config.script_config import value_range
-from auvsim.linearize import (
+from auvsim.plant.linearize import (
     ModelSummary,
     VehicleLinearization,
     entry_table,
@@ -30,8 +30,8 @@ from auvsim.linearize import (
     summarize,
 )
 from auvsim.plant.calibration.geometry import geometry_from_model
-from auvsim.vehicle import Vehicle, VehicleDiverged, VehicleVariant
-from auvsim.vehicles import HydroModelKind
+from auvsim.plant.vehicle import Vehicle, VehicleDiverged, VehicleVariant
+from auvsim.plant.vehicles import HydroModelKind
 
 __all__ = ["ComparisonConfig", "LinearizationComparison", "compare_with_eq13", "load_vehicle",
            "matrices_record", "provenance_record", "step_responses", "transition_check"]
@@ -82,7 +82,7 @@ class LinearizationComparison:
         lin: its linearisation.
         models: name -> (A (4, 4), B (4, 1)): "eq. 13", "MuJoCo", "analytic" (ellipsoid
             model only), "eq. 13 at U (eq. 5)" (speed other than 5 m/s).
-        table: :func:`auvsim.linearize.entry_table` of the models against eq. 13.
+        table: :func:`auvsim.plant.linearize.entry_table` of the models against eq. 13.
         summaries: name -> poles, zeros, gains.
         transition: the ``mjd_transitionFD`` cross-check (:func:`transition_check`).
         analytic_vs_mujoco: max relative difference of the closed form (None: not ellipsoid).

@@ -1,1 +1,1 @@
-"""Results: recordings, figures, metrics, run folders and reports."""
+"""Results: metrics, plots, the Rerun recording, provenance, run folders and reading them back."""

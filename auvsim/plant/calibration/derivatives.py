@@ -52,7 +52,7 @@ The quadratic angular drag has zero slope at q = 0.
 
 The added mass matrix of a geom about O (w, q block) is
 ``[[m_Az, -x_g m_Az], [-x_g m_Az, I_Ay + x_g^2 m_Az + z_g^2 m_Ax]]`` (exactly how
-``auvsim.hydrodynamics`` lumps M_A). With surge free (constant thrust) a CG below O couples
+``auvsim.plant.hydrodynamics`` lumps M_A). With surge free (constant thrust) a CG below O couples
 pitch to surge (``M_uq = m z_G - X_qdot``); the effective pitch inertia is the Schur
 complement ``I_y - M_qdot - M_uq^2 / M_uu`` (:meth:`HydroDerivatives.mass_matrix`). With
 that, the closed form matches the MuJoCo linearisation to ~1e-6 (tests/test_calibration.py).
@@ -427,7 +427,7 @@ def lumped_added_mass_wq(geoms: Sequence[FluidEllipsoid]) -> np.ndarray:
 
     Each geom's virtual masses act at its centre (x_g, z_g):
     ``[[m_Az, -x_g m_Az], [-x_g m_Az, I_Ay + x_g^2 m_Az + z_g^2 m_Ax]]``, the same lumping as
-    ``auvsim.hydrodynamics`` applies to the engine.
+    ``auvsim.plant.hydrodynamics`` applies to the engine.
     """
     MA = np.zeros((2, 2))
     for g in geoms:

@@ -192,7 +192,7 @@ class AUVDesign:
             geoms.append(FluidEllipsoid(name, (c_p, t_p, s_p), (x_p, 0.0, z), coefs["fin"],
                                         rho * mA_f, rho * IA_f))
         hinge = (self.hinge_x_m, 0.0, 0.0)
-        # hinge about MuJoCo body +y = FRD -y (auvsim.frames): plane_sign = -1
+        # hinge about MuJoCo body +y = FRD -y (auvsim.plant.frames): plane_sign = -1
         for name, y in (("plane_port", -y_p), ("plane_stbd", y_p)):
             geoms.append(FluidEllipsoid(name, (c_p, s_p, t_p), (x_p, y, 0.0), coefs["plane"],
                                         rho * mA_p, rho * IA_p, plane_sign=-1, hinge_position_m=hinge))

@@ -3,7 +3,7 @@
 :func:`geometry_from_model` reads every fluid geom of the vehicle's subtree at the reference
 configuration (level, hinges at 0): semi-axes permuted to the body axes, centre, fluid
 coefficients and the virtual masses MuJoCo computed at compile time (``geom_fluid``); the
-rigid body about O (mass, CG, pitch inertia); all in body FRD through :mod:`auvsim.frames`.
+rigid body about O (mass, CG, pitch inertia); all in body FRD through :mod:`auvsim.plant.frames`.
 The result, :class:`VehicleGeometry`, feeds :mod:`.derivatives`.
 """
 
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from auvsim import frames
+from auvsim.plant import frames
 from auvsim.plant.calibration.derivatives import (
     FluidEllipsoid,
     HydroDerivatives,
@@ -35,7 +35,7 @@ class VehicleGeometry:
         rigid: rigid-body / hydrostatic data (plane included, locked at delta = 0).
         geoms: the fluid geoms (the stern plane's with ``plane_sign != 0``).
         added_mass_wq: (2, 2) added mass of (w, q) about O from the same per-geom virtual
-            masses the engine uses (lumped exactly like ``auvsim.hydrodynamics``).
+            masses the engine uses (lumped exactly like ``auvsim.plant.hydrodynamics``).
         density_kgm3, viscosity: fluid properties (``m.opt``).
     """
 
@@ -77,7 +77,7 @@ def geometry_from_model(m, root_body: str | int = "auv", plane_joint: str | None
     configuration (free joint at identity attitude, all hinges at 0): its centre relative
     to the root body's origin O and the permutation taking its axes to the body axes
     (geoms must be aligned with the body axes up to 90-degree turns). Positions and axes
-    are converted to FRD with :mod:`auvsim.frames`. Geoms of the body moved by
+    are converted to FRD with :mod:`auvsim.plant.frames`. Geoms of the body moved by
     ``plane_joint`` are the stern plane; their ``plane_sign`` comes from the hinge axis.
 
     Args:

@@ -27,13 +27,14 @@ from typing import Sequence
 
 import mujoco
 
+from auvsim.paths import MODELS_DIR
 from auvsim.plant.calibration.design import AUVDesign
 
 __all__ = ["apply_design", "design_spec", "write_design_scene", "DEFAULT_DESIGN_SOURCE"]
 
 #: The vehicle folder whose ``auv.xml`` / ``scene.xml`` a design is written into by default:
 #: the calibrated ellipsoid vehicle's.
-DEFAULT_DESIGN_SOURCE = Path(__file__).resolve().parents[3] / "models" / "auv_ellipsoid"
+DEFAULT_DESIGN_SOURCE = MODELS_DIR / "auv_ellipsoid"
 
 #: Default classes whose geoms the design sizes (hull geoms carry their own size).
 _SIZED_CLASSES = ("fin", "plane")

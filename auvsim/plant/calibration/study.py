@@ -6,7 +6,7 @@
    alternatives with other weights, and the best fit at fixed lengths.
 2. Confirmation: the best design written into a copy of the source vehicle by MjSpec
    (:func:`~auvsim.plant.calibration.mjcf_edit.write_design_scene`), compiled, trimmed and
-   linearised with :func:`auvsim.linearize.linearize_vehicle`; compared with the closed form.
+   linearised with :func:`auvsim.plant.linearize.linearize_vehicle`; compared with the closed form.
 3. What eq. 13 demands: the force derivatives eq. 13 needs from the vehicle's mass matrix
    (:func:`~auvsim.plant.calibration.derivatives.eq13_required_forces`) against those it has.
 4. Off-nominal (:func:`offnominal_sweep`): speed, pitch offset and net buoyancy against eq. 13.
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.config.script_config import value_range
-from auvsim.linearize import (
+from auvsim.plant.linearize import (
     VehicleLinearization,
     linearize_at_state,
     linearize_vehicle,
@@ -44,9 +44,9 @@ from auvsim.plant.calibration.eq13_fit import (
 from auvsim.plant.calibration.features import FEATURE_NAMES, calibration_features, mismatch
 from auvsim.plant.calibration.geometry import geometry_from_model
 from auvsim.plant.calibration.mjcf_edit import write_design_scene
-from auvsim.trim import TrimError
-from auvsim.vehicle import Vehicle, VehicleVariant
-from auvsim.vehicles import vehicle_dir
+from auvsim.plant.trim import TrimError
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import vehicle_dir
 
 __all__ = ["CalibrationStudy", "CalibrationStudyConfig", "StartDesign", "calibration_record",
            "offnominal_sweep", "poles", "run_calibration_study"]

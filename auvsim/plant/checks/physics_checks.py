@@ -1,6 +1,6 @@
 """Physics checks of a shipped vehicle against closed forms: the free surface, water-motion
-inertia and propulsion (issue #8; ``auvsim.validation_report`` gathers them with the
-derivative and step-response checks of ``auvsim.validation``):
+inertia and propulsion (issue #8; ``auvsim.plant.checks.validation_report`` gathers them with the
+derivative and step-response checks of ``auvsim.plant.checks.validation``):
 
 * ``surface`` (:func:`surface_check`): the vehicle made light floats at rest; its draft and
   pitch stiffness against ``rho g V`` and ``rho g I_L`` of its hull (an independent
@@ -14,7 +14,7 @@ derivative and step-response checks of ``auvsim.validation``):
 
 Every measured number comes from the MuJoCo vehicle (``Vehicle.step`` / ``mj_forward`` with
 the project hydrodynamics); the expected numbers are computed here from the vehicle's
-geometry and mass by other means.  Frames: NED / FRD at this boundary (``auvsim.frames``).
+geometry and mass by other means.  Frames: NED / FRD at this boundary (``auvsim.plant.frames``).
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from scipy.optimize import brentq
+
+from mpc.schema import whole_multiple
 
 
 __all__ = ["SurfaceCheck", "WaveFollowing", "PropulsionCheck", "surface_check", "wave_following",
@@ -67,7 +69,7 @@ def _profile(vehicle, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
     m): far finer than the kernel's sections, for the expected values."""
     import tomllib
 
-    from auvsim import vehicles
+    from auvsim.plant import vehicles
 
     hm = vehicle.hydro_model
     if hm is None:
@@ -225,8 +227,8 @@ def wave_following(vehicle, period_s: float = 8.0, amplitude_mps: float = 0.3, d
     if abs(vehicle.buoyancy_N - vehicle.weight_N) > 1e-9 * vehicle.weight_N:
         raise ValueError(f"wave_following needs a neutrally buoyant vehicle, got B - W = "
                          f"{vehicle.buoyancy_N - vehicle.weight_N:.4g} N (VehicleVariant(net_buoyancy_N=0))")
-    n = int(round(sample_s / vehicle.dt))
-    if n < 1 or not math.isclose(n * vehicle.dt, sample_s, rel_tol=1e-9):
+    n = whole_multiple(sample_s, vehicle.dt)
+    if not n:  # None (not whole) or 0
         raise ValueError(f"sample_s = {sample_s} s is not a whole number of physics steps {vehicle.dt} s")
     om = 2.0 * math.pi / period_s
     vehicle.set_current(np.zeros(3))

@@ -34,10 +34,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from auvsim import frames
+from auvsim.plant import frames
 from auvsim.config.script_config import value_range
 from auvsim.plant.calibration.derivatives import required_force_matrices
-from auvsim.vehicles import load_hydro_model, vehicle_dir
+from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
 
 __all__ = ["DefaultVehicleDerivation", "DerivationConfig", "Eq13Design", "derivation_report", "derive_default_vehicle",
            "design_for_eq13", "lamb_spheroid_added_mass", "rigid_mass_uwq"]

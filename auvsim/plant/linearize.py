@@ -30,7 +30,7 @@ the project's added-mass term and buoyancy (a passive callback) are part of the 
 4. The remaining tangent state is changed to the coordinates
    ``[theta, w, q, z | u, v, p, r, phi, psi, north, east, other joints]`` with the
    Jacobian of ``Vehicle.marine_state()`` (which owns the NED/FRD conversions of
-   ``auvsim.frames``). The marine 4x4 block is (A, B); the coupling of the
+   ``auvsim.plant.frames``). The marine 4x4 block is (A, B); the coupling of the
    dropped states into the marine rows is measured and reported
    (:attr:`VehicleLinearization.coupling`), since dropping them is only right when it is
    small (surge: ~1e-3, lateral: 0 by symmetry).
@@ -284,26 +284,28 @@ class VehicleLinearization:
 # ---------------------------------------------------------------------------------------
 
 
+def _named_or_only(m: mujoco.MjModel, obj: mujoco.mjtObj, name: str | None, candidates: list[int],
+                   option: str, kind: str, several: str) -> int:
+    """The id of object ``name`` of ``m`` or, without a name, of the only candidate (``option``:
+    the argument named in errors; ``several``: the message when there is not exactly one)."""
+    if name is None:
+        if len(candidates) != 1:
+            raise ValueError(f"{option}: {several}")
+        return candidates[0]
+    oid = mujoco.mj_name2id(m, obj, name)
+    if oid < 0:
+        raise ValueError(f"{option}: no {kind} {name!r} in the model")
+    return oid
+
+
 def _plane_indices(m: mujoco.MjModel, joint_name: str | None, actuator_name: str | None):
-    if joint_name is None:
-        hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-        if len(hinges) != 1:
-            raise ValueError(f"joint_name: the model has {len(hinges)} hinge joints; name the plane's")
-        jid = hinges[0]
-    else:
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint_name)
-        if jid < 0:
-            raise ValueError(f"joint_name: no joint {joint_name!r} in the model")
-    if actuator_name is None:
-        acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == jid
-                and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
-        if len(acts) != 1:
-            raise ValueError(f"actuator_name: {len(acts)} actuators drive joint {jid}; name the servo")
-        aid = acts[0]
-    else:
-        aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name)
-        if aid < 0:
-            raise ValueError(f"actuator_name: no actuator {actuator_name!r} in the model")
+    hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    jid = _named_or_only(m, mujoco.mjtObj.mjOBJ_JOINT, joint_name, hinges, "joint_name", "joint",
+                         f"the model has {len(hinges)} hinge joints; name the plane's")
+    acts = [a for a in range(m.nu) if m.actuator_trnid[a, 0] == jid
+            and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
+    aid = _named_or_only(m, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name, acts, "actuator_name", "actuator",
+                         f"{len(acts)} actuators drive joint {jid}; name the servo")
     return jid, aid
 
 
@@ -325,7 +327,7 @@ def _extended_coordinates(vehicle, eps: float = 1e-6) -> tuple[np.ndarray, list[
     """Jacobian T (2nv x 2nv) of the extended coordinates wrt the tangent state [dqpos, qvel].
 
     Rows 0..11: theta, w, q, z, u, v, p, r, phi, psi, north, east of
-    ``vehicle.marine_state()`` (FRD / NED, converted by :mod:`auvsim.frames` inside the
+    ``vehicle.marine_state()`` (FRD / NED, converted by :mod:`auvsim.plant.frames` inside the
     vehicle), by central differences through ``mj_integratePos``; then every other joint's
     position and velocity as itself (the stern-plane hinge among them; it is removed later).
     """
@@ -384,7 +386,7 @@ def linearize_vehicle(vehicle, speed_mps: float, depth_m: float, *, eps: float =
     """Linearise the vehicle at its trim for level flight at ``speed_mps`` and ``depth_m``.
 
     Args:
-        vehicle: an ``auvsim.vehicle.Vehicle`` (its ``model``/``data`` are used; the
+        vehicle: an ``auvsim.plant.vehicle.Vehicle`` (its ``model``/``data`` are used; the
             vehicle is left reset at the trim point).
         speed_mps: surge speed U relative to the water, m/s (> 0).
         depth_m: depth of the reference point (the CB), m, positive down.

@@ -1,19 +1,19 @@
 """The MuJoCo vehicle and its own linearisation as closed-loop plants.
 
-* :class:`MujocoPlant` wraps :class:`auvsim.vehicle.Vehicle`: the full nonlinear vehicle,
+* :class:`MujocoPlant` wraps :class:`auvsim.plant.vehicle.Vehicle`: the full nonlinear vehicle,
   its surge speed held at the scenario's speed by the vehicle's own speed autopilot (an rpm
-  loop on its propeller, auvsim.propulsion) when it has one, as a real AUV flies (else by the
+  loop on its propeller, auvsim.plant.propulsion) when it has one, as a real AUV flies (else by the
   thrust trimmed for that speed); what speed it loses in a dive it loses for physical
   reasons.  The water's velocity and acceleration (Froude-Krylov and added-mass forces) are
   set every control interval.
 * :func:`linearized_plant` is the same vehicle's linearisation at that trim
-  (:func:`auvsim.linearize.linearize_vehicle`, with the plane angle as input) plus the
-  servo's first-order lag, as a :class:`auvsim.plants.LinearPlant` about the trim point:
+  (:func:`auvsim.plant.linearize.linearize_vehicle`, with the plane angle as input) plus the
+  servo's first-order lag, as a :class:`auvsim.plant.plants.LinearPlant` about the trim point:
   the middle rung of the ladder eq. 13 -> linearised -> full MuJoCo. What separates it
   from the full vehicle is nonlinearity only (large angles, speed drift in a dive, the
   servo's rate limit and saturation).
 * :func:`vehicle_variant` maps a scenario's ``[plant]`` table onto a
-  :class:`auvsim.vehicle.VehicleVariant` (the MJCF edited through MjSpec, never copied).
+  :class:`auvsim.plant.vehicle.VehicleVariant` (the MJCF edited through MjSpec, never copied).
 * :func:`vehicle_drawing` extracts the vehicle's geoms for the Rerun 3D view.
 
 Physics and control steps: the control interval must be a whole number of physics steps;
@@ -23,17 +23,17 @@ that is checked when the first interval is advanced, naming both steps.
 from __future__ import annotations
 
 import functools
-import math
 
 import mujoco
 import numpy as np
 
-from auvsim import frames
-from auvsim.plants import LinearPlant, PlantState
-from auvsim.recording import Shape, VehicleDrawing
-from auvsim.scenario import PlantSpec, Scenario, ScenarioError
-from auvsim.vehicle import Vehicle, VehicleVariant
-from auvsim.vehicles import DEFAULT_VEHICLE
+from auvsim.plant import frames
+from auvsim.plant.plants import LinearPlant, PlantState
+from auvsim.results.recording import Shape, VehicleDrawing
+from auvsim.config.scenario import PlantSpec, Scenario, ScenarioError
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import DEFAULT_VEHICLE
+from mpc.schema import whole_multiple
 
 
 @functools.lru_cache(maxsize=8)
@@ -46,12 +46,12 @@ def nominal_vehicle_numbers(name: str = DEFAULT_VEHICLE) -> dict[str, float]:
 def vehicle_variant(spec: PlantSpec, physics_dt_s: float | None = None, source: str = "<scenario>") -> VehicleVariant:
     """The VehicleVariant of a scenario's plant table.
 
-    ``buoyancy_offset_N`` is weight minus buoyancy added to the MJCF's own net buoyancy
+    ``excess_weight_N`` is weight minus buoyancy added to the MJCF's own net buoyancy
     (positive: heavier than nominal). Unset scale factors keep the MJCF values.
     """
     net = None
-    if spec.buoyancy_offset_N != 0.0:
-        net = nominal_vehicle_numbers(spec.vehicle)["net_buoyancy_N"] - spec.buoyancy_offset_N
+    if spec.excess_weight_N != 0.0:
+        net = nominal_vehicle_numbers(spec.vehicle)["net_buoyancy_N"] - spec.excess_weight_N
     try:
         return VehicleVariant(
             net_buoyancy_N=net,
@@ -78,7 +78,7 @@ def _cached_vehicle(variant: VehicleVariant, name: str = DEFAULT_VEHICLE) -> Veh
 
 
 class MujocoPlant:
-    """The full MuJoCo vehicle behind the :class:`auvsim.plants.Plant` interface.
+    """The full MuJoCo vehicle behind the :class:`auvsim.plant.plants.Plant` interface.
 
     Args:
         vehicle: the vehicle to fly (reset at every :meth:`reset`).
@@ -111,8 +111,8 @@ class MujocoPlant:
         n = self._steps.get(duration_s)
         if n is None:
             dt = self.vehicle.dt
-            n = int(round(duration_s / dt))
-            if n < 1 or not math.isclose(n * dt, duration_s, rel_tol=1e-9, abs_tol=1e-12):
+            n = whole_multiple(duration_s, dt)
+            if not n:  # None (not whole) or 0
                 raise ValueError(f"control interval {duration_s} s is not a whole number of physics "
                                  f"steps dt = {dt} s (set run.physics_dt_s or the controller's Ts)")
             self._steps[duration_s] = n
@@ -183,7 +183,7 @@ def linearized_plant(scenario: Scenario) -> LinearPlant:
 @functools.lru_cache(maxsize=32)
 def _cached_linearization(variant: VehicleVariant, speed_mps: float, depth_m: float,
                           name: str = DEFAULT_VEHICLE):
-    from auvsim.linearize import linearize_vehicle
+    from auvsim.plant.linearize import linearize_vehicle
 
     return linearize_vehicle(_cached_vehicle(variant, name), speed_mps, depth_m)
 

@@ -33,21 +33,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from auvsim import frames
-from auvsim.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
+from auvsim.plant import frames
+from auvsim.plant.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
-from auvsim.hydrostatics import HullSections, surface_kernel
-from auvsim.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
-from auvsim.trim import Trim, TrimProblem, solve_trim
-from auvsim.water_inertia import water_inertia_matrix
-from auvsim.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
+from auvsim.plant.hydrostatics import HullSections, surface_kernel
+from auvsim.plant.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
+from auvsim.plant.trim import Trim, TrimProblem, solve_trim
+from auvsim.plant.water_inertia import water_inertia_matrix
+from auvsim.plant.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
                              load_hydro_model, vehicle_dir)
+from mpc.schema import ConfigError, rule, validate
 
 __all__ = ["Vehicle", "VehicleVariant", "VehicleDiverged", "TimestepError", "MarineState", "Trim",
            "DEFAULT_SCENE", "MAX_TIMESTEP_S"]
@@ -100,6 +101,13 @@ class VehicleDiverged(RuntimeError):
         self.reason = reason
 
 
+class VehicleVariantError(ConfigError, TypeError):
+    """A bad :class:`VehicleVariant` value (``VehicleVariant: key: expected ..., got ...``).
+
+    A ``ValueError`` like every configuration error, and a ``TypeError`` as the variant's
+    type errors always were, so callers that catch either keep working."""
+
+
 @dataclass(frozen=True)
 class VehicleVariant:
     """Changes applied to the loaded model (via ``mujoco.MjSpec``); ``None`` keeps the model's.
@@ -136,58 +144,26 @@ class VehicleVariant:
     """
 
     net_buoyancy_N: float | None = None
-    zgb_m: float | None = None
-    added_mass_scale: float = 1.0
-    drag_scale: float = 1.0
-    lift_scale: float = 1.0
-    plane_effectiveness: float = 1.0
-    servo_timeconst_s: float | None = None
-    servo_rate_limit_rad_s: float | None = None
-    timestep_s: float | None = None
-    gravity_mps2: float | None = None
-    integrator: str | None = None
-    mass_scale: float = 1.0
-    inertia_scale: float = 1.0
-    xg_m: float | None = None
+    zgb_m: float | None = field(default=None, metadata=rule(-0.5, 0.5))
+    added_mass_scale: float = field(default=1.0, metadata=rule(0.0))
+    drag_scale: float = field(default=1.0, metadata=rule(0.0))
+    lift_scale: float = field(default=1.0, metadata=rule(0.0))
+    plane_effectiveness: float = field(default=1.0, metadata=rule(0.0))
+    servo_timeconst_s: float | None = field(default=None, metadata=rule(0.0, lo_open=True))
+    servo_rate_limit_rad_s: float | None = field(default=None, metadata=rule(0.0, lo_open=True))
+    #: (0, MAX_TIMESTEP_S]: the servo position loop, omega_n ~ 70 rad/s, diverges beyond ~0.012 s
+    #: (models/auv_ellipsoid/README.md).
+    timestep_s: float | None = field(default=None, metadata=rule(0.0, _MAX_TIMESTEP_S, lo_open=True))
+    gravity_mps2: float | None = field(default=None, metadata=rule(0.0))
+    integrator: str | None = field(default=None, metadata=rule(choices=sorted(_INTEGRATOR_NAMES)))
+    mass_scale: float = field(default=1.0, metadata=rule(0.0, lo_open=True))
+    inertia_scale: float = field(default=1.0, metadata=rule(0.0, lo_open=True))
+    xg_m: float | None = field(default=None, metadata=rule(-0.5, 0.5))
     plane_x_m: float | None = None
     coefficients: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.coefficients, tuple) or not all(
-                isinstance(c, tuple) and len(c) == 2 and isinstance(c[0], str)
-                and not isinstance(c[1], bool) and isinstance(c[1], (int, float)) and math.isfinite(c[1])
-                for c in self.coefficients):
-            raise TypeError("VehicleVariant.coefficients must be a tuple of (dotted key, finite number) "
-                            f"pairs, got {self.coefficients!r}")
-        if self.integrator is not None and self.integrator not in _INTEGRATOR_NAMES:
-            raise ValueError(f"VehicleVariant.integrator must be one of {sorted(_INTEGRATOR_NAMES)}, "
-                             f"got {self.integrator!r}")
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if val is None or f.name in ("integrator", "coefficients"):
-                continue
-            if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise TypeError(f"VehicleVariant.{f.name} must be a number, got {val!r}")
-            if not math.isfinite(val):
-                raise ValueError(f"VehicleVariant.{f.name} must be finite, got {val}")
-        for name in ("added_mass_scale", "drag_scale", "lift_scale", "plane_effectiveness",
-                     "gravity_mps2"):
-            val = getattr(self, name)
-            if val is not None and val < 0.0:
-                raise ValueError(f"VehicleVariant.{name} must be >= 0, got {val}")
-        for name in ("servo_timeconst_s", "servo_rate_limit_rad_s", "mass_scale", "inertia_scale"):
-            val = getattr(self, name)
-            if val is not None and val <= 0.0:
-                raise ValueError(f"VehicleVariant.{name} must be > 0, got {val}")
-        if self.timestep_s is not None and not (0.0 < self.timestep_s <= _MAX_TIMESTEP_S):
-            raise ValueError(f"VehicleVariant.timestep_s must be in (0, {_MAX_TIMESTEP_S}] s (the "
-                             "servo position loop, omega_n ~ 70 rad/s, diverges beyond ~0.012 s; "
-                             "models/auv_ellipsoid/README.md), got "
-                             f"{self.timestep_s}")
-        for name in ("zgb_m", "xg_m"):
-            val = getattr(self, name)
-            if val is not None and abs(val) > 0.5:
-                raise ValueError(f"VehicleVariant.{name} must be within +-0.5 m, got {val}")
+        validate(self, "VehicleVariant", VehicleVariantError)
 
 
 @dataclass(frozen=True)
@@ -330,7 +306,7 @@ class Vehicle:
         ``variant``.  The hydrodynamics model comes from ``hydro.toml`` beside the scene
         (a scene without one uses MuJoCo's ellipsoid fluid model of its MJCF).  ``native``:
         step with the compiled batch stepper when available (same arithmetic as the Python
-        kernel, bit-identical results; see auvsim.hydrodynamics), else the Python kernel."""
+        kernel, bit-identical results; see auvsim.plant.hydrodynamics), else the Python kernel."""
         self._variant = variant if variant is not None else VehicleVariant()
         if not isinstance(self._variant, VehicleVariant):
             raise TypeError(f"variant must be a VehicleVariant, got {type(variant).__name__}")
@@ -447,7 +423,7 @@ class Vehicle:
         self._actv = memoryview(self._d.act)
         self._qpos = self._d.qpos
         self._qvel = self._d.qvel
-        # Propulsion (auvsim/propulsion.py): propeller + motor + speed hold, advanced once per
+        # Propulsion (auvsim/plant/propulsion.py): propeller + motor + speed hold, advanced once per
         # step(n) call; its hull force and roll moment enter through the kernel's propulsion
         # hook, the MJCF thruster's ctrl stays 0 while the propeller flies.
         pp = hm.propulsion if hm is not None else None
@@ -457,7 +433,7 @@ class Vehicle:
         self._speed_hold_bw = pp.speed_hold_bandwidth_rad_s if pp is not None else 1.0
         self._thrust_trim = 0.0
         self._reset_speed = 0.0
-        # Water-motion inertia (auvsim/water_inertia.py): (6, 3) map of the water's
+        # Water-motion inertia (auvsim/plant/water_inertia.py): (6, 3) map of the water's
         # acceleration (body axes) to the Froude-Krylov + added-mass wrench, FRD at o.
         self._wi_K = water_inertia_matrix(frames.mat6_mj_to_frd(self._M_A_B), rho, self._volume)
         self._a_water_ned = np.zeros(3)
@@ -834,7 +810,7 @@ class Vehicle:
 
     def set_speed_hold(self, enabled: bool, bandwidth_rad_s: float | None = None,
                        set_point_mps: float | None = None) -> None:
-        """The surge-speed autopilot (auvsim.propulsion.SpeedHold): a PI on the speed through
+        """The surge-speed autopilot (auvsim.plant.propulsion.SpeedHold): a PI on the speed through
         the water sets the propeller's rpm command once per ``step(n)`` call (one control
         period), within the rpm limits, anti-windup by conditional integration; the motor
         lag and the propeller's thrust law do the rest.  Off: the rpm command stays.
@@ -876,7 +852,7 @@ class Vehicle:
 
     def set_water_acceleration(self, accel_ned_mps2: Sequence[float] | np.ndarray) -> None:
         """Acceleration of the water (3,) m/s^2, NED, at the vehicle, held until the next call
-        (like ``set_current``): the Froude-Krylov + added-mass wrench of auvsim.water_inertia
+        (like ``set_current``): the Froude-Krylov + added-mass wrench of auvsim.plant.water_inertia
         is applied from it, recomputed in body axes at the start of every ``step(n)`` call and
         scaled by the submerged fraction, and the water velocity (``set_current``) ramps at
         this rate over the steps (first-order hold), so that the velocity relative to the
