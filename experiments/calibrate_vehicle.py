@@ -4,7 +4,7 @@ close to the paper's eq. 13 as plausible physics allows, and measure what is lef
     python experiments/calibrate_vehicle.py --out runs/calibration [--config FILE.toml]
         [--starts 8] [--seed 0] [--pole-weight 1] [--io-weight 4] [--skip-offnominal]
 
-Settings: ``experiments/configs/analysis/calibrate_vehicle.toml`` (the options override its keys).
+Settings: ``experiments/configs/calibrate_vehicle.toml`` (the options override its keys).
 The study (``auvsim.plant.calibration.study``): 1. the bounded fit over the physical
 parameters of ``CALIBRATION_PARAMETERS``, with alternatives and the best fit at fixed
 lengths; 2. the best design written into a copy of ``models/auv_ellipsoid/auv.xml`` by
@@ -24,7 +24,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "analysis" / "calibrate_vehicle.toml"
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "calibrate_vehicle.toml"
 
 #: option -> key of the configuration file
 OPTION_KEYS = {"--starts": "starts", "--seed": "seed", "--pole-weight": "pole_weight",

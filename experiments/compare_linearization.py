@@ -4,7 +4,7 @@
         [--speed 5.0] [--depth 20.0] [--vehicle NAME | --scene SCENE.xml]
         [--step-rad 0.005] [--step-duration 20]
 
-Settings: ``experiments/configs/analysis/compare_linearization.toml`` (the options override its keys).
+Settings: ``experiments/configs/compare_linearization.toml`` (the options override its keys).
 Writes into ``--out``: ``report.md`` (tables: A and B entry by entry with relative
 differences, poles, zeros, steady-state gains, the linearisation cross-checks),
 ``matrices.json``, ``bode_z.png``, ``bode_theta.png``, ``step.png``, ``config.toml`` and
@@ -25,7 +25,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "analysis" / "compare_linearization.toml"
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "compare_linearization.toml"
 
 #: option -> key of the configuration file
 OPTION_KEYS = {"--speed": "speed_mps", "--depth": "depth_m", "--vehicle": "vehicle", "--scene": "scene",

@@ -2,7 +2,7 @@
 
     python experiments/derive_default_vehicle.py [--config FILE.toml] [--speed 5.0]
 
-Settings: ``experiments/configs/analysis/derive_default_vehicle.toml`` (``--speed`` overrides its key).
+Settings: ``experiments/configs/derive_default_vehicle.toml`` (``--speed`` overrides its key).
 Compiles models/auv (MjSpec), iterates the plane position and CG height (which change the
 rigid-body mass matrix) with ``auvsim.plant.eq13_design.derive_default_vehicle`` until they settle,
 and prints the values that models/auv/auv.xml and hydro.toml must hold, with the implied
@@ -18,7 +18,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "analysis" / "derive_default_vehicle.toml"
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "derive_default_vehicle.toml"
 
 
 def main(argv: list[str] | None = None) -> int:

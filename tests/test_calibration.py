@@ -351,7 +351,7 @@ def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> No
     from auvsim.plant.linearization_study import ComparisonConfig
     from auvsim.config.scenario import ScenarioError
 
-    configs = Path(__file__).resolve().parents[1] / "experiments" / "configs" / "analysis"
+    configs = Path(__file__).resolve().parents[1] / "experiments" / "configs"
     cal = load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml",
                              {"--starts": 3, "--skip-offnominal": False},
                              {"--starts": "starts", "--skip-offnominal": "offnominal"})

@@ -8,7 +8,7 @@ speed is not 5 m/s) and, for the ellipsoid fluid model, beside the closed form o
 nonlinear vehicle beside the linear models' step responses.  The result is a
 :class:`LinearizationComparison`; :func:`matrices_record` is what ``matrices.json`` holds
 and ``auvsim.results.model_reports`` writes the report and figures.  The settings are
-:class:`ComparisonConfig`, read from ``experiments/configs/analysis/compare_linearization.toml``.
+:class:`ComparisonConfig`, read from ``experiments/configs/compare_linearization.toml``.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ EQ13_SPEED_MPS = 5.0
 
 @dataclass(frozen=True)
 class ComparisonConfig:
-    """Settings of the comparison (the keys of experiments/configs/analysis/compare_linearization.toml).
+    """Settings of the comparison (the keys of experiments/configs/compare_linearization.toml).
 
     Attributes:
         speed_mps: trim speed U, m/s.

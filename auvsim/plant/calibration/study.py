@@ -14,7 +14,7 @@
 :func:`calibration_record` and the sweep's record are what ``calibration.json`` and
 ``offnominal.json`` hold; ``auvsim.results.model_reports`` writes the report and figures.
 The study's settings are :class:`CalibrationStudyConfig`, read from
-``experiments/configs/analysis/calibrate_vehicle.toml`` (the values live there).
+``experiments/configs/calibrate_vehicle.toml`` (the values live there).
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class StartDesign:
 
 @dataclass(frozen=True)
 class CalibrationStudyConfig:
-    """Settings of the calibration study (the keys of experiments/configs/analysis/calibrate_vehicle.toml).
+    """Settings of the calibration study (the keys of experiments/configs/calibrate_vehicle.toml).
 
     Attributes:
         speed_mps, depth_m: the operating point of the fit and the confirmation, m/s, m.
