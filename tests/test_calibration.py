@@ -359,16 +359,16 @@ def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> No
     cmp_ = load_script_config(ComparisonConfig, configs / "compare_linearization.toml")
     assert cmp_.vehicle is None and cmp_.scene is None
     assert load_script_config(DerivationConfig, configs / "derive_default_vehicle.toml").vehicle == "auv"
-    with pytest.raises(InputError, match=r"--starts 0: key 'starts' = 0 out of range"):
+    with pytest.raises(InputError, match=r"--starts 0: starts: expected an integer >= 1, got 0"):
         load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml", {"--starts": 0},
                            {"--starts": "starts"})
     bad = tmp_path / "bad.toml"
     text = (configs / "compare_linearization.toml").read_text()
     bad.write_text(text.replace("depth_m = 20.0", "depht_m = 20.0"))
-    with pytest.raises(ScenarioError, match=r"bad.toml: missing key 'depth_m'"):
+    with pytest.raises(ScenarioError, match=r"bad.toml: depth_m: expected a value, got none"):
         load_script_config(ComparisonConfig, bad)
     bad.write_text(text + "\nspeed = 3.0\n")
-    with pytest.raises(ScenarioError, match=r"bad.toml: unknown key 'speed'"):
+    with pytest.raises(ScenarioError, match=r"bad.toml: speed: unknown key"):
         load_script_config(ComparisonConfig, bad)
     bad.write_text(text + '\nvehicle = "auv"\nscene = "x.xml"\n')
     with pytest.raises(ScenarioError, match=r"bad.toml: keys 'vehicle' and 'scene' exclude each other"):
@@ -383,9 +383,9 @@ def test_scripts_refuse_bad_options_in_one_line_before_any_work(tmp_path) -> Non
     root = Path(__file__).resolve().parents[1]
     env = dict(os.environ, MUJOCO_GL="disable")
     for script, argv, needle in (
-            ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: key 'starts'"),
-            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"], "--depth 0.5: key 'depth_m'"),
-            ("derive_default_vehicle.py", ["--speed", "-1"], "--speed -1.0: key 'speed_mps'")):
+            ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: starts: expected"),
+            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"], "--depth 0.5: depth_m: expected"),
+            ("derive_default_vehicle.py", ["--speed", "-1"], "--speed -1.0: speed_mps: expected")):
         r = subprocess.run([sys.executable, str(root / "experiments" / script), *argv], capture_output=True,
                            text=True, timeout=120, env=env)
         lines = r.stderr.strip().splitlines()

@@ -1,9 +1,9 @@
-"""A script's TOML configuration, validated by the scenario engine, with command-line overrides.
+"""A script's TOML configuration, validated by the one engine (mpc.schema), with command-line overrides.
 
 A script describes its configuration as a frozen dataclass (field types and ``_rng``-style
 range metadata, exactly as :mod:`auvsim.config.scenario` does); :func:`load_script_config` reads the
 TOML file, checks that every key without a default is present, validates every value with the
-scenario engine (errors name the file and the dotted key) and applies the options given on
+engine of :mod:`mpc.schema` (errors name the file and the dotted key) and applies the options given on
 the command line (errors name the option and the key). Defaults live in the TOML file
 shipped in ``experiments/configs/``, not in code.
 """
@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from auvsim.cli import InputError
-from auvsim.config.scenario import ScenarioError, _build, read_toml
+from auvsim.config.scenario import ScenarioError, read_toml
+from mpc.schema import build, rule
 
 __all__ = ["config_from_mapping", "load_script_config", "value_range"]
 
@@ -26,9 +27,9 @@ T = TypeVar("T")
 
 
 def value_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
-    """Field metadata of a number's allowed range [lo, hi] (``lo_open``: lo itself excluded),
-    as the scenario engine reads it."""
-    return {"min": lo, "max": hi, "lo_open": lo_open}
+    """Field metadata of a number's allowed range [lo, hi] (``lo_open``: lo itself excluded):
+    :func:`mpc.schema.rule`, the one validation engine's."""
+    return rule(lo, hi, lo_open=lo_open)
 
 
 def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str) -> None:
@@ -40,7 +41,7 @@ def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str
         no_default = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if f.name not in data:
             if no_default:
-                raise ScenarioError(f"{source}: missing key {key!r}")
+                raise ScenarioError(f"{source}: {key}: expected a value, got none (the key is missing)")
             continue
         tp = hints[f.name]
         if dataclasses.is_dataclass(tp) and isinstance(data[f.name], Mapping):
@@ -52,7 +53,7 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T
     :class:`~auvsim.config.scenario.ScenarioError` naming ``source`` and the key."""
     _check_required(cls, data, source, "")
     try:
-        cfg = _build(cls, data, source, "")
+        cfg = build(cls, data, source, error=ScenarioError)
     except ScenarioError:
         raise
     except ValueError as exc:  # a check across keys in the dataclass's __post_init__
