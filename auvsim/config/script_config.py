@@ -1,9 +1,9 @@
-"""A script's TOML configuration, validated by the scenario engine, with command-line overrides.
+"""A script's TOML configuration, validated by the one engine (mpc.schema), with command-line overrides.
 
 A script describes its configuration as a frozen dataclass (field types and ``_rng``-style
 range metadata, exactly as :mod:`auvsim.config.scenario` does); :func:`load_script_config` reads the
 TOML file, checks that every key without a default is present, validates every value with the
-scenario engine (errors name the file and the dotted key) and applies the options given on
+engine of :mod:`mpc.schema` (errors name the file and the dotted key) and applies the options given on
 the command line (errors name the option and the key). Defaults live in the TOML file
 shipped in ``experiments/configs/``, not in code.
 """
@@ -19,23 +19,29 @@ from typing import Any, TypeVar
 
 from auvsim.cli import InputError
 from auvsim.config.scenario import ScenarioError, read_toml
-from mpc.schema import build, fail
+from mpc.schema import build, rule
 
-__all__ = ["config_from_mapping", "load_script_config"]
+__all__ = ["config_from_mapping", "load_script_config", "value_range"]
 
 T = TypeVar("T")
+
+
+def value_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict[str, Any]:
+    """Field metadata of a number's allowed range [lo, hi] (``lo_open``: lo itself excluded):
+    :func:`mpc.schema.rule`, the one validation engine's."""
+    return rule(lo, hi, lo_open=lo_open)
 
 
 def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str) -> None:
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        if f.metadata.get("internal"):  # mpc.schema.INTERNAL
+        if f.metadata.get("internal"):
             continue
         key = f"{prefix}{f.name}"
         no_default = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if f.name not in data:
             if no_default:
-                raise fail(ScenarioError, source, key.rstrip("."), "missing (this key has no default)")
+                raise ScenarioError(f"{source}: {key}: expected a value, got none (the key is missing)")
             continue
         tp = hints[f.name]
         if dataclasses.is_dataclass(tp) and isinstance(data[f.name], Mapping):
@@ -47,7 +53,7 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T
     :class:`~auvsim.config.scenario.ScenarioError` naming ``source`` and the key."""
     _check_required(cls, data, source, "")
     try:
-        cfg = build(cls, data, source, "", ScenarioError)
+        cfg = build(cls, data, source, error=ScenarioError)
     except ScenarioError:
         raise
     except ValueError as exc:  # a check across keys in the dataclass's __post_init__
