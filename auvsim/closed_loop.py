@@ -1,26 +1,27 @@
-"""The closed loop: sensors -> controller (estimator + MPC) -> stern-plane command -> plant.
+"""The closed loop: a controller (MPC, PID or any policy) driving the depth-control environment.
 
-One runner drives every plant (:mod:`auvsim.plants`) on identical scenarios. Timing: the
-controller samples at its ``Ts``; the plant integrates its own physics step inside
-``advance`` with the command held (zero-order hold) over each control interval. At control
-sample k (time ``t_k = k Ts``)::
+There is one loop: :class:`auvsim.sim.task.DepthTask` in a ``dm_control.rl.control.Environment``
+(:func:`auvsim.sim.task.make_environment`) on the plant's physics (:mod:`auvsim.plant.physics`:
+the MuJoCo vehicle's own ``dm_control.mujoco.Physics``, or any :class:`auvsim.plants.Plant`
+such as the eq. 13 and linearised plants through one adapter whose step is the control
+sample). :func:`run_closed_loop` is one controller flying it and recording every sample; the
+environment :func:`auvsim.suite.load` hands to other people's controllers is the same, with
+the task's termination limits on.
 
-    s_k        = plant.state()                      true state (recorded)
-    c_k        = water.sample(t_k, s_k.position)    current held over [t_k, t_k+1)
-    a_k        = water.acceleration(t_k, s_k.pos.)  the water's acceleration, held likewise
-    y_k        = sensors(s_k.z, s_k.theta)          measured outputs (noise, bias, delay...);
-                                                    q and w are measured and recorded too
-    step_k     = controller.step(y_k, r_k, v[k..k+p], x_meas=s_k.x)
-                 (MATLAB semantics: without look-ahead the MPC holds the current r(k) over
-                 the horizon; with ``reference_preview`` it gets r[k+1..k+p], the toolbox's
-                 look-ahead; a controller whose config has no such key, the PID, gets
-                 r[k+1..k+p] as before)
-    plant.advance(step_k.u, Ts, c_k, a_k)
+At control sample k (time ``t_k = k Ts``) the task has made, once, its sample k (true state,
+the water held over [t_k, t_k+1), the sensors' measurements; see :mod:`auvsim.sim.task`), and::
 
-A plant that diverges (an exception from ``advance``), or any other failure within a
-sample (plant state, water, sensors, controller), ends the run: the result keeps every
-sample recorded up to then and carries the error naming the stage and the time, so the
-caller can still write it out.
+    step_k = controller.step(y_k, r_k, v[k..k+p], x_meas=x_k)
+             (MATLAB semantics: without look-ahead the MPC holds the current r(k) over
+             the horizon; with ``reference_preview`` it gets r[k+1..k+p], the toolbox's
+             look-ahead; a controller whose config has no such key, the PID, gets
+             r[k+1..k+p] as before)
+    env.step(step_k.u)   the command held (ZOH) for Ts: Ts / dt physics steps; then sample k+1
+
+A plant that diverges (a failure while stepping), or any other failure within a sample
+(plant state, water, sensors, controller), ends the run: the result keeps every sample
+recorded up to then and carries the error naming the stage and the time, so the caller can
+still write it out.
 """
 
 from __future__ import annotations
@@ -34,10 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.disturbance import WaterMotion
-from auvsim.plants import Plant, PlantState
-from auvsim.scenario import ReferenceSpec, Scenario, ScenarioError
-from auvsim.sensors import SensorSuite
+from auvsim.plant.physics import plant_physics
+from auvsim.plants import Plant
+from auvsim.scenario import Scenario
+from auvsim.sim.controller import Controller, LookAheadConfig, PredictionModel
+from auvsim.sim.task import DepthTask, control_samples, make_environment, reference_depth  # noqa: F401
 
 #: Names of the per-sample signals a run records, each an (N,) array unless noted.
 SIGNALS: tuple[str, ...] = (
@@ -101,6 +103,8 @@ class RunResult:
     #: the run completed.
     error_stage: str | None = None
     traceback: str | None = None
+    #: the controller's own prediction model (None for a result read back from a run folder)
+    prediction_model: PredictionModel | None = None
     extras: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -108,45 +112,15 @@ class RunResult:
         return int(self.signals["t"].shape[0])
 
 
-def reference_depth(spec: ReferenceSpec, t: np.ndarray) -> np.ndarray:
-    """Depth reference r(t), m, of the piecewise-constant schedule at times ``t`` (s)."""
-    t = np.asarray(t, dtype=float)
-    r = np.full(t.shape, spec.initial_depth_m)
-    for t_step, depth in spec.steps:
-        r[t >= t_step - 1e-9] = depth
-    return r
-
-
 def _status_code(status: Any) -> int:
     """A stable integer for a status enum member: its position in the enum's definition."""
     return list(type(status)).index(status)
 
 
-def start_run(scenario: Scenario, plant: Plant, Ts: float, seed: int) -> tuple[SensorSuite, WaterMotion]:
-    """Start a run: seeded sensors and water, and the plant at the scenario's start.
-
-    ``seed`` feeds two independent streams (sensors, then water), so the same seed gives
-    the same noise and currents whatever the plant or controller. The plant starts level
-    at ``reference.initial_depth_m`` (plus the scenario's offsets), trimmed, moving with
-    the water it is in (Gauss-Markov and waves included). Shared by the runner and
-    :mod:`auvsim.env`, so both fly exactly the same run.
-    """
-    sensor_rng, water_rng = np.random.default_rng(seed).spawn(2)
-    try:
-        sensors = SensorSuite(scenario.sensors, Ts, sensor_rng)
-    except ValueError as exc:
-        raise ScenarioError(f"{scenario.source}: {exc}") from None
-    water = WaterMotion(scenario.disturbance, Ts, water_rng)
-    p = scenario.plant
-    x0 = np.array([p.initial_pitch_rad, 0.0, 0.0, scenario.reference.initial_depth_m + p.initial_depth_offset_m])
-    plant.reset(x0, 0.0, current_ned_mps=water.peek(0.0, np.array([0.0, 0.0, x0[3]])))
-    return sensors, water
-
-
 def run_closed_loop(
     scenario: Scenario,
     plant: Plant,
-    controller: Any,
+    controller: Controller,
     seed: int,
     on_sample: Callable[[int, RunResult], None] | None = None,
     flush_every: int = 0,
@@ -156,8 +130,7 @@ def run_closed_loop(
     Args:
         scenario: the validated scenario (reference, disturbances, sensors, initial state).
         plant: any :class:`auvsim.plants.Plant`, already built for the scenario's plant spec.
-        controller: an object with the controller interface of ARCHITECTURE.md (``Ts``,
-            ``model.output_names``, ``reset``, ``step``).
+        controller: any :class:`auvsim.sim.controller.Controller`.
         seed: seeds the sensor noise and the water motion (independent streams), so two
             runs with the same seed see the same noise and currents, whatever the plant.
         on_sample: called as ``on_sample(k_end, partial_result)`` every ``flush_every``
@@ -169,20 +142,20 @@ def run_closed_loop(
         A :class:`RunResult`; ``error`` is set if the plant diverged or a sample failed.
     """
     Ts = float(controller.Ts)
-    N = int(round(scenario.run.duration_s / Ts))
-    if not math.isclose(N * Ts, scenario.run.duration_s, rel_tol=0, abs_tol=1e-9 * max(1.0, N * Ts)):
-        raise ScenarioError(
-            f"{scenario.source}: key 'run.duration_s' = {scenario.run.duration_s} is not a whole number "
-            f"of control samples Ts = {Ts}"
-        )
+    N = control_samples(scenario, Ts)
     output_names = tuple(controller.model.output_names)
     ny = len(output_names)
     p = int(controller.config.p)
-    preview = getattr(controller.config, "reference_preview", True)
+    preview = controller.config.reference_preview if isinstance(controller.config, LookAheadConfig) else True
+
+    physics = plant_physics(plant, Ts)
+    # no termination limits: only a failing plant ends the run early; no action bound: the
+    # plant takes the controller's command as it is (the vehicle clamps it to its plane range)
+    task = DepthTask(scenario, Ts, delta_limit_rad=math.inf, preview=p, seed=seed, limits=None)
+    env = make_environment(task, physics)
 
     # Reference for every sample the preview can reach.
-    t_all = np.arange(N + p + 1) * Ts
-    r_depth = reference_depth(scenario.reference, t_all)
+    r_depth = task.reference_depth_m
     r_out = np.zeros((N + p + 1, ny))
     if "z" in output_names:
         r_out[:, output_names.index("z")] = r_depth
@@ -200,24 +173,10 @@ def run_closed_loop(
     status_names: dict[int, str] = {}
     status_codes: dict[Any, int] = {}
 
-    sensors, water = start_run(scenario, plant, Ts, seed)
-    s0 = plant.state()
-    controller.reset(u_prev=np.array([s0.delta]))
-
     measured_v = scenario.disturbance.measured
-    nv = controller.model.Bv.shape[1] if getattr(controller.model, "Bv", None) is not None else 0
-
-    # The controller's own prediction model (augmented with its disturbance states when it
-    # has an estimator that adds them), for replaying its predictions in the metrics.
-    est = getattr(controller, "estimator", None)
-    if est is not None and hasattr(est, "Aa"):
-        controller_model = {"Ad": est.Aa, "Bd": est.Ba, "C": est.Ca, "Bvd": est.Bva}
-    else:
-        model = controller.model
-        if getattr(model, "Ad", None) is None or getattr(model, "Ts", None) != Ts:
-            model = model.discretize(Ts)
-        controller_model = {"Ad": np.asarray(model.Ad), "Bd": np.asarray(model.Bd), "C": np.asarray(model.C),
-                            "Bvd": np.asarray(model.Bvd) if model.Bvd is not None else np.zeros((nx, 0))}
+    nv = controller.model.Bv.shape[1] if controller.model.Bv is not None else 0
+    # the controller's own prediction model, for replaying its predictions in the metrics
+    prediction_model = PredictionModel.of(controller)
 
     error_stage: str | None = None
     error_tb: str | None = None
@@ -242,24 +201,35 @@ def run_closed_loop(
             error=error,
             error_stage=error_stage if error else None,
             traceback=error_tb if error else None,
-            extras={"controller_model": controller_model},
+            prediction_model=prediction_model,
         )
 
-    u_prev = float(s0.delta)
+    def failed(stage: str, k: int, exc: Exception) -> str:
+        nonlocal error_stage, error_tb
+        error_stage = stage
+        error_tb = "".join(traceback.format_exception(exc)[-3:])[-2000:]
+        return f"{stage} failed at t = {k * Ts:.3f} s (sample {k}): {type(exc).__name__}: {exc}"
+
     y = np.zeros(ny)
+    action = np.zeros(1)
     error: str | None = None
     wall0 = time.perf_counter()
     k = 0
-    for k in range(N):
-        t_k = k * Ts
-        stage = "plant state"
+    try:
+        env.reset()
+    except Exception as exc:
+        if task.stage == "start":  # the episode could not start: bad input, not a run's failure
+            raise
+        error = failed(task.stage, 0, exc)
+    if error is None:
+        controller.reset(u_prev=np.array([task.sample.state.delta]))
+        u_prev = float(task.sample.state.delta)
+    for k in range(N) if error is None else range(0):
+        sample = task.sample
+        s = sample.state
+        current = sample.current_ned_mps
+        z_meas, theta_meas = sample.depth_meas_m, sample.pitch_meas_rad
         try:
-            s: PlantState = plant.state()
-            stage = "water"
-            current = water.sample(t_k, s.position_ned_m)
-            accel = water.acceleration(t_k, s.position_ned_m)
-            stage = "sensors"
-            z_meas, theta_meas, q_meas, w_meas = sensors.measure(s.z, s.theta, s.q, s.w)
             if idx_z is not None:
                 y[idx_z] = z_meas
             if idx_theta is not None:
@@ -268,14 +238,13 @@ def run_closed_loop(
             if nv:
                 v_now = current[2] if measured_v else 0.0
                 v_preview = np.full((p + 1, nv), v_now)
-            stage = "controller"
             c0 = time.perf_counter()
             r_k = r_out[k + 1 : k + 1 + p] if preview else r_out[k]
-            step = controller.step(y, r_k, v_preview, x_meas=s.x)
+            step = controller.step(y, r_k, v_preview, x_meas=s.x())
             step_wall = time.perf_counter() - c0
             u = float(step.u[0])
 
-            sig["t"][k] = t_k
+            sig["t"][k] = k * Ts
             sig["reference_depth_m"][k] = r_depth[k]
             sig["depth_m"][k] = s.z
             sig["pitch_rad"][k] = s.theta
@@ -287,20 +256,20 @@ def run_closed_loop(
             sig["delta_rate_rad_s"][k] = (u - u_prev) / Ts
             sig["depth_meas_m"][k] = z_meas
             sig["pitch_meas_rad"][k] = theta_meas
-            sig["pitch_rate_meas_rad_s"][k] = q_meas
-            sig["heave_meas_mps"][k] = w_meas
+            sig["pitch_rate_meas_rad_s"][k] = sample.pitch_rate_meas_rad_s
+            sig["heave_meas_mps"][k] = sample.heave_meas_mps
             sig["epsilon"][k] = step.epsilon
             code = status_codes.get(step.status)
             if code is None:
                 code = status_codes[step.status] = _status_code(step.status)
-                status_names[code] = getattr(step.status, "name", str(step.status))
+                status_names[code] = step.status.name
             sig["qp_status"][k] = code
             sig["qp_iterations"][k] = step.iterations
             sig["solve_time_s"][k] = step.solve_time_s
             sig["step_wall_s"][k] = step_wall
-            sig["n_active"][k] = getattr(step, "n_active", 0)
-            sig["qp_polish"][k] = getattr(step, "polish_status", 0)
-            sig["kkt_residual"][k] = getattr(step, "kkt_residual", 0.0)
+            sig["n_active"][k] = step.n_active
+            sig["qp_polish"][k] = step.polish_status
+            sig["kkt_residual"][k] = step.kkt_residual
             sig["current_down_mps"][k] = current[2]
             sig["v_measured_mps"][k] = current[2] if measured_v else 0.0
             sig["thrust_N"][k] = s.thrust_N
@@ -313,22 +282,29 @@ def run_closed_loop(
             innov[k] = step.innovation
             u_prev = u
         except Exception as exc:  # any failure ends the run, keeping the samples before it
-            error = f"{stage} failed at t = {t_k:.3f} s (sample {k}): {type(exc).__name__}: {exc}"
-            error_stage = stage
-            error_tb = "".join(traceback.format_exception(exc)[-3:])[-2000:]
+            error = failed("controller", k, exc)
             break
 
+        action[0] = u
         try:
-            plant.advance(u, Ts, current, accel)
-        except Exception as exc:  # a diverged plant ends the run, keeping what was recorded
-            error = f"plant {plant.name!r} failed during [{t_k:.3f}, {t_k + Ts:.3f}] s: {exc}"
+            env.step(action)  # the interval, then sample k + 1 (its state, water, sensors)
+        except Exception as exc:  # sample k + 1 failed: keep the samples up to k
+            if task.stage == "action":  # the plant refused the command: the plant failed
+                error = f"plant {plant.name!r} failed during [{k * Ts:.3f}, {k * Ts + Ts:.3f}] s: {exc}"
+                error_stage = "plant"
+            else:
+                error = failed(task.stage, k + 1, exc)
+            k += 1
+            break
+        if physics.failure is not None:  # a diverged plant ends the run, keeping what was recorded
+            error = f"plant {plant.name!r} failed during [{k * Ts:.3f}, {k * Ts + Ts:.3f}] s: {physics.failure}"
             error_stage = "plant"
             k += 1
             break
         if on_sample is not None and flush_every and (k + 1) % flush_every == 0:
             on_sample(k + 1, partial(k + 1, None, time.perf_counter() - wall0))
     else:
-        k = N
+        k = N if error is None else 0
     result = partial(k, error, time.perf_counter() - wall0)
     if on_sample is not None:
         on_sample(k, result)

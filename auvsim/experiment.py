@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from auvsim.closed_loop import RunResult
+from auvsim.plant.timing import whole_multiple
 from auvsim.metrics import Bounds
 from auvsim.plants import LinearPlant, Plant
 from datetime import datetime, timezone
@@ -521,8 +522,8 @@ def apply_options(scenario: Scenario, values: Mapping[str, Any], keys: Mapping[s
 def check_duration(scenario: Scenario, Ts: float, option: str | None = None) -> None:
     """The run's duration must be a whole number of control samples ``Ts`` (s)."""
     d = scenario.run.duration_s
-    n = round(d / Ts)
-    if n < 1 or not math.isclose(n * Ts, d, rel_tol=0, abs_tol=1e-9 * max(1.0, n * Ts)):
+    n = whole_multiple(d, Ts)
+    if n is None or n < 1:
         where = f"{option} {d:g}" if option else f"{scenario.source}: key 'run.duration_s' = {d:g}"
         raise InputError(f"{where}: must be a whole number (>= 1) of control samples Ts = {Ts:g} s")
 

@@ -41,16 +41,15 @@ Units: SI, radians. State ``x = [theta (rad), w (m/s), q (rad/s), z (m)]``, inpu
 from __future__ import annotations
 
 import contextlib
-import os
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-os.environ.setdefault("MUJOCO_GL", "disable")
+import mujoco
+import numpy as np
+from scipy import linalg
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy import linalg  # noqa: E402
+from auvsim.plant.state import STATE_NAMES
 
 __all__ = [
     "continuous_from_discrete",
@@ -67,7 +66,7 @@ __all__ = [
     "entry_table",
 ]
 
-MARINE_STATE_NAMES: tuple[str, ...] = ("theta", "w", "q", "z")
+MARINE_STATE_NAMES: tuple[str, ...] = STATE_NAMES  # auvsim.plant.state: the one order
 
 
 def continuous_from_discrete(Ad: np.ndarray, Bd: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -318,7 +317,7 @@ _EXTENDED_MARINE = ("theta", "w", "q", "z", "u", "v", "p", "r", "phi", "psi", "n
 def _extended_vector(vehicle) -> np.ndarray:
     ms = vehicle.marine_state()
     return np.array([ms.theta, ms.w, ms.q, ms.z, ms.u, ms.v, ms.p, ms.r, ms.phi, ms.psi,
-                     ms.position_ned[0], ms.position_ned[1]], dtype=float)
+                     ms.position_ned_m[0], ms.position_ned_m[1]], dtype=float)
 
 
 def _extended_coordinates(vehicle, eps: float = 1e-6) -> tuple[np.ndarray, list[str]]:

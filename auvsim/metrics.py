@@ -105,11 +105,11 @@ def model_replay_errors(result: RunResult, horizons: tuple[int, ...] | None = No
     re-optimised move) as error: on the controller's own plant it is zero up to estimation
     error, so on another plant it measures model mismatch.
     """
-    cm = result.extras.get("controller_model")
+    cm = result.prediction_model
     N, p = result.y_pred.shape[:2]
     if cm is None or N == 0:
         return {}
-    Ad, Bd, C, Bvd = cm["Ad"], cm["Bd"], cm["C"], cm["Bvd"]
+    Ad, Bd, C, Bvd = cm.Ad, cm.Bd, cm.C, cm.Bvd
     horizons = horizons or tuple(sorted({1, min(10, p), p}))
     u = result.signals["delta_cmd_rad"]
     v = result.signals["v_measured_mps"]

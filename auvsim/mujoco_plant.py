@@ -23,14 +23,15 @@ that is checked when the first interval is advanced, naming both steps.
 from __future__ import annotations
 
 import functools
-import math
 
 import mujoco
 import numpy as np
 
 from auvsim import frames
-from auvsim.plants import LinearPlant, PlantState
-from auvsim.recording import Shape, VehicleDrawing
+from auvsim.plant.drawing import Shape, VehicleDrawing
+from auvsim.plant.physics import VehiclePhysics, n_sub_steps
+from auvsim.plant.state import MarineState
+from auvsim.plants import LinearPlant
 from auvsim.scenario import PlantSpec, Scenario, ScenarioError
 from auvsim.vehicle import Vehicle, VehicleVariant
 from auvsim.vehicles import DEFAULT_VEHICLE
@@ -78,7 +79,8 @@ def _cached_vehicle(variant: VehicleVariant, name: str = DEFAULT_VEHICLE) -> Veh
 
 
 class MujocoPlant:
-    """The full MuJoCo vehicle behind the :class:`auvsim.plants.Plant` interface.
+    """The full MuJoCo vehicle behind the :class:`auvsim.plants.Plant` interface: a facade on
+    its :class:`auvsim.plant.physics.VehiclePhysics` (``physics``), which the closed loop steps.
 
     Args:
         vehicle: the vehicle to fly (reset at every :meth:`reset`).
@@ -93,10 +95,7 @@ class MujocoPlant:
                  initial_current_ned_mps: np.ndarray | None = None) -> None:
         self.vehicle = vehicle
         self.speed_mps = float(speed_mps)
-        self._c0 = np.zeros(3) if initial_current_ned_mps is None else np.asarray(initial_current_ned_mps, float)
-        self._current = self._c0.copy()
-        self._accel = np.zeros(3)
-        self._zero3 = np.zeros(3)
+        self.physics = VehiclePhysics.from_vehicle(vehicle, speed_mps, initial_current_ned_mps)
         self._steps: dict[float, int] = {}
 
     @classmethod
@@ -107,64 +106,22 @@ class MujocoPlant:
         return cls(_cached_vehicle(variant, scenario.plant.vehicle), scenario.plant.speed_mps,
                    np.asarray(scenario.disturbance.current_ned_mps, dtype=float))
 
-    def _n_steps(self, duration_s: float) -> int:
-        n = self._steps.get(duration_s)
-        if n is None:
-            dt = self.vehicle.dt
-            n = int(round(duration_s / dt))
-            if n < 1 or not math.isclose(n * dt, duration_s, rel_tol=1e-9, abs_tol=1e-12):
-                raise ValueError(f"control interval {duration_s} s is not a whole number of physics "
-                                 f"steps dt = {dt} s (set run.physics_dt_s or the controller's Ts)")
-            self._steps[duration_s] = n
-        return n
-
     def reset(self, x0: np.ndarray, delta0: float, current_ned_mps: np.ndarray | None = None) -> None:
-        """Trimmed level flight at depth ``x0[3]``, pitch offset ``x0[0]`` from trim, at the
-        trim speed relative to the water ``current_ned_mps`` (3,) it starts in (default: the
-        scenario's constant current).
-
-        ``x0[1]`` and ``x0[2]`` (heave and pitch-rate offsets) must be zero: the vehicle
-        starts in steady flight; ``delta0`` must be zero (the plane starts at trim).
-        """
-        if x0[1] != 0.0 or x0[2] != 0.0 or delta0 != 0.0:
-            raise ValueError("MujocoPlant.reset: only depth and a pitch offset can be set; "
-                             f"got w = {x0[1]}, q = {x0[2]}, delta offset = {delta0}")
-        v = self.vehicle
-        depth = float(x0[3])
-        # Trim is a property of the flow relative to the vehicle: solve it in still water
-        # (Vehicle caches it), then start in the scenario's current.
-        v.set_current(np.zeros(3))
-        trim = v.trim(self.speed_mps, depth)
-        c0 = self._c0 if current_ned_mps is None else np.asarray(current_ned_mps, dtype=float)
-        v.set_current(c0)
-        self._current = c0.copy()
-        v.reset(depth_m=depth, speed_mps=self.speed_mps, pitch_rad=trim.pitch_rad + float(x0[0]))
-        v.set_water_acceleration(np.zeros(3))
-        self._accel = np.zeros(3)
-        if v.propeller is not None:
-            v.set_speed_hold(True, set_point_mps=self.speed_mps)
+        """:meth:`auvsim.plant.physics.VehiclePhysics.start`: trimmed level flight at depth
+        ``x0[3]``, pitch offset ``x0[0]`` from trim (heave, pitch-rate and plane offsets must
+        be zero), moving with the water ``current_ned_mps`` (3,)."""
+        self.physics.start(x0, delta0, current_ned_mps)
 
     def advance(self, delta_cmd: float, duration_s: float, current_ned_mps: np.ndarray,
                 water_accel_ned_mps2: np.ndarray | None = None) -> None:
-        n = self._n_steps(duration_s)
-        v = self.vehicle
-        # after an interval with the water accelerating the vehicle's current has ramped away
-        # from the last value set: set it again
-        if self._accel.any() or not np.array_equal(current_ned_mps, self._current):
-            v.set_current(current_ned_mps)
-            self._current = np.array(current_ned_mps, dtype=float)
-        a = self._zero3 if water_accel_ned_mps2 is None else water_accel_ned_mps2
-        if not np.array_equal(a, self._accel):
-            v.set_water_acceleration(a)
-            self._accel = np.array(a, dtype=float)
-        v.set_plane_command(delta_cmd)
-        v.step(n)
+        n = self._steps.get(duration_s)
+        if n is None:
+            n = self._steps[duration_s] = n_sub_steps(duration_s, self.physics)
+        self.physics.set_inputs(delta_cmd, current_ned_mps, water_accel_ned_mps2)
+        self.vehicle.step(n)  # raises VehicleDiverged, as a Plant's advance does
 
-    def state(self) -> PlantState:
-        s = self.vehicle.marine_state()
-        return PlantState(t=s.t, theta=s.theta, w=s.w, q=s.q, z=s.z, delta=s.delta, u=s.u,
-                          position_ned_m=s.position_ned, quat_nb_wxyz=s.quat,
-                          thrust_N=s.thrust_N, propeller_rpm=s.rpm)
+    def state(self) -> MarineState:
+        return self.physics.marine_state()
 
 
 def linearized_plant(scenario: Scenario) -> LinearPlant:

@@ -27,6 +27,8 @@ import mujoco
 import numpy as np
 from scipy.optimize import brentq
 
+from auvsim.plant.timing import whole_multiple
+
 
 __all__ = ["SurfaceCheck", "WaveFollowing", "PropulsionCheck", "surface_check", "wave_following",
            "propulsion_check", "hull_expected_floating"]
@@ -185,7 +187,7 @@ def surface_check(vehicle, mass_fraction: float = 0.5, fall_time_s: float = 0.3)
         vehicle.step(1)
         s = vehicle.marine_state()
         ts.append(s.t)
-        zs.append(float(s.position_ned[2]))
+        zs.append(float(s.position_ned_m[2]))
     coef = np.polyfit(np.array(ts), np.array(zs), 2)
     return SurfaceCheck(mass_fraction=mass_fraction, draft_m=z + r_max, draft_expected_m=exp["draft_m"],
                         pitch_stiffness_Nm_per_rad=k_pitch,
@@ -225,15 +227,15 @@ def wave_following(vehicle, period_s: float = 8.0, amplitude_mps: float = 0.3, d
     if abs(vehicle.buoyancy_N - vehicle.weight_N) > 1e-9 * vehicle.weight_N:
         raise ValueError(f"wave_following needs a neutrally buoyant vehicle, got B - W = "
                          f"{vehicle.buoyancy_N - vehicle.weight_N:.4g} N (VehicleVariant(net_buoyancy_N=0))")
-    n = int(round(sample_s / vehicle.dt))
-    if n < 1 or not math.isclose(n * vehicle.dt, sample_s, rel_tol=1e-9):
+    n = whole_multiple(sample_s, vehicle.dt)
+    if n is None or n < 1:
         raise ValueError(f"sample_s = {sample_s} s is not a whole number of physics steps {vehicle.dt} s")
     om = 2.0 * math.pi / period_s
     vehicle.set_current(np.zeros(3))
     vehicle.set_water_acceleration(np.zeros(3))
     vehicle.reset_rest(depth_m=depth_m)
     # neutral: the run starts at the vehicle's own trim (no net weight); at rest in still water
-    z0 = float(vehicle.marine_state().position_ned[2])
+    z0 = float(vehicle.marine_state().position_ned_m[2])
     N = int(round(periods * period_s / sample_s))
     ts = np.zeros(N + 1)
     zb = np.zeros(N + 1)
@@ -248,7 +250,7 @@ def wave_following(vehicle, period_s: float = 8.0, amplitude_mps: float = 0.3, d
         vehicle.step(n)
         s = vehicle.marine_state()
         ts[k + 1] = s.t
-        zb[k + 1] = float(s.position_ned[2]) - z0
+        zb[k + 1] = float(s.position_ned_m[2]) - z0
         zw[k + 1] = amplitude_mps / om * (1.0 - math.cos(om * s.t))
     vehicle.set_current(np.zeros(3))
     vehicle.set_water_acceleration(np.zeros(3))

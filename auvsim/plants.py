@@ -6,7 +6,7 @@ nose-up pitch moment). They share one interface (ARCHITECTURE.md, ``Plant``)::
 
     plant.reset(x0, delta0)
     plant.advance(delta_cmd, duration_s, current_ned_mps)   # delta_cmd held (ZOH)
-    plant.state() -> PlantState
+    plant.state() -> MarineState
 
 :class:`LinearPlant` integrates ``dx/dt = A x + B delta + e_z v_down`` exactly over each
 interval (zero-order hold on both inputs), where ``v_down`` is the down component of the
@@ -17,46 +17,13 @@ moves only the drawn track.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from scipy.linalg import expm
 
 from auvsim import frames
-
-#: Index of each marine state in x = [theta, w, q, z].
-THETA, W, Q, Z = 0, 1, 2, 3
-
-
-@dataclass(frozen=True, slots=True)
-class PlantState:
-    """The plant's state at time ``t`` s.
-
-    theta: pitch, rad, nose-up positive.      w: heave velocity relative to water, m/s (FRD).
-    q: pitch rate, rad/s (FRD).               z: depth, m, positive down.
-    delta: actual stern-plane angle, rad.     u: surge speed relative to water, m/s.
-    position_ned_m: (3,) NED position, m.     quat_nb_wxyz: (4,) attitude, body FRD -> NED.
-    thrust_N: propulsive force on the hull, N (nan for a plant without propulsion).
-    propeller_rpm: propeller shaft speed, rev/min (nan without a propeller).
-    """
-
-    t: float
-    theta: float
-    w: float
-    q: float
-    z: float
-    delta: float
-    u: float
-    position_ned_m: np.ndarray
-    quat_nb_wxyz: np.ndarray
-    thrust_N: float = float("nan")
-    propeller_rpm: float = float("nan")
-
-    @property
-    def x(self) -> np.ndarray:
-        """(4,) marine state [theta, w, q, z]."""
-        return np.array([self.theta, self.w, self.q, self.z])
+from auvsim.plant.state import Q, THETA, W, Z, MarineState  # noqa: F401  (the indices, for callers)
 
 
 class Plant(Protocol):
@@ -74,7 +41,7 @@ class Plant(Protocol):
         (3,) and accelerates at ``water_accel_ned_mps2`` (3,) m/s^2 over the interval (None:
         0), both NED."""
 
-    def state(self) -> PlantState: ...
+    def state(self) -> MarineState: ...
 
 
 def pitch_quaternion_wxyz(theta_rad: float) -> np.ndarray:
@@ -127,6 +94,7 @@ class LinearPlant:
         self.delta_op = float(delta_op)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._xi = np.zeros(5)  # [x - x_op, delta - delta_op]; xi[Z] is the absolute depth
+        self._cmd = self.delta_op  # the plane command held, rad
         self._t = 0.0
         self._north = 0.0
         self._east = 0.0
@@ -166,6 +134,7 @@ class LinearPlant:
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"LinearPlant {self.name!r}: x0 must be a finite (4,) array, got {x0!r}")
         self._xi = np.append(x0, float(delta0))
+        self._cmd = float(delta0) + self.delta_op
         self._t = 0.0
         self._north = 0.0
         self._east = 0.0
@@ -177,13 +146,14 @@ class LinearPlant:
         Phi, Gamma = self._discrete(duration_s)
         v_down = float(current_ned_mps[2])
         self._xi = Phi @ self._xi + Gamma[:, 0] * (delta_cmd - self.delta_op) + Gamma[:, 1] * v_down
+        self._cmd = float(delta_cmd)
         self._t += duration_s
         self._north += (self.speed_mps + float(current_ned_mps[0])) * duration_s
         self._east += float(current_ned_mps[1]) * duration_s
 
-    def state(self) -> PlantState:
+    def state(self) -> MarineState:
         x = self._xi[:4] + self.x_op  # x_op[Z] = 0: depth is absolute
-        return PlantState(
+        return MarineState(
             t=self._t,
             theta=float(x[THETA]),
             w=float(x[W]),
@@ -193,4 +163,5 @@ class LinearPlant:
             u=self.speed_mps,
             position_ned_m=np.array([self._north, self._east, x[Z]]),
             quat_nb_wxyz=pitch_quaternion_wxyz(float(x[THETA])),
+            delta_cmd=self._cmd,
         )

@@ -21,6 +21,7 @@ from collections import deque
 
 import numpy as np
 
+from auvsim.plant.timing import whole_multiple
 from auvsim.scenario import ChannelSpec, SensorSpec
 
 
@@ -33,11 +34,11 @@ class Channel:
         self.spec = spec
         self.name = name
         self._rng = rng
-        n_delay = spec.delay_s / Ts
-        self.delay_samples = int(round(n_delay))
-        if abs(n_delay - self.delay_samples) > 1e-9 * max(1.0, n_delay):
+        n_delay = whole_multiple(spec.delay_s, Ts)
+        if n_delay is None:
             raise ValueError(f"key 'sensors.{name}.delay_s' = {spec.delay_s} s is not a whole number of "
                              f"control samples Ts = {Ts} s")
+        self.delay_samples = n_delay
         self._buffer: deque[float] = deque(maxlen=self.delay_samples + 1)
         self._last: float | None = None
 

@@ -67,22 +67,33 @@ class TrimProblem:
     thrust_max_N: float
 
 
+def write_state(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, depth_m: float, pitch_rad: float,
+                delta_rad: float, delta_cmd_rad: float, thrust_N: float, v_mj: np.ndarray,
+                omega_mj: np.ndarray) -> None:
+    """The one state setter of the vehicle (trim residual and ``Vehicle`` resets): ``d`` reset,
+    then the CB at ``depth_m`` (m, + down), wings level heading north at ``pitch_rad``, the
+    plane at ``delta_rad`` with command and servo setpoint ``delta_cmd_rad``, thruster force
+    ``thrust_N``; ``v_mj`` (3,) world velocity of the CB and ``omega_mj`` (3,) body rates, both
+    in MuJoCo axes (m/s, rad/s). Derived quantities are not recomputed (call mj_forward)."""
+    mujoco.mj_resetData(m, d)
+    a = pb.body_qpos_adr
+    d.qpos[a:a + 3] = frames.pos_ned_to_mj([0.0, 0.0, depth_m])
+    d.qpos[a + 3:a + 7] = frames.quat_ned_to_mj(frames.euler_zyx_to_quat_ned(0.0, pitch_rad, 0.0))
+    d.qpos[pb.hinge_qpos_adr] = delta_rad
+    v = pb.body_dof_adr
+    d.qvel[v:v + 3] = v_mj
+    d.qvel[v + 3:v + 6] = omega_mj
+    d.ctrl[pb.thruster_actuator] = thrust_N
+    d.ctrl[pb.servo_actuator] = delta_cmd_rad
+    d.act[pb.servo_act_adr] = delta_cmd_rad
+
+
 def _set_state(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, speed: float, depth: float,
                x: np.ndarray) -> None:
     thrust, theta, delta, delta_cmd = (float(v) for v in x)
-    mujoco.mj_resetData(m, d)
-    q_nb = frames.euler_zyx_to_quat_ned(0.0, theta, 0.0)
-    a = pb.body_qpos_adr
-    d.qpos[a:a + 3] = frames.pos_ned_to_mj([0.0, 0.0, depth])
-    d.qpos[a + 3:a + 7] = frames.quat_ned_to_mj(q_nb)
-    d.qpos[pb.hinge_qpos_adr] = delta
-    v = pb.body_dof_adr
     # V_o = U north relative to the water: plus the uniform current m.opt.wind (world frame)
-    d.qvel[v:v + 3] = frames.vec_ned_to_mj([speed, 0.0, 0.0]) + m.opt.wind
-    d.qvel[v + 3:v + 6] = 0.0
-    d.ctrl[pb.thruster_actuator] = thrust
-    d.ctrl[pb.servo_actuator] = delta_cmd
-    d.act[pb.servo_act_adr] = delta_cmd
+    write_state(m, d, pb, depth, theta, delta, delta_cmd, thrust,
+                frames.vec_ned_to_mj([speed, 0.0, 0.0]) + m.opt.wind, np.zeros(3))
 
 
 def _residual(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, speed: float, depth: float,

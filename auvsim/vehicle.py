@@ -43,8 +43,9 @@ from auvsim import frames
 from auvsim.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
 from auvsim.hydrostatics import HullSections, surface_kernel
+from auvsim.plant.state import MarineState
 from auvsim.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
-from auvsim.trim import Trim, TrimProblem, solve_trim
+from auvsim.trim import Trim, TrimProblem, solve_trim, write_state
 from auvsim.water_inertia import water_inertia_matrix
 from auvsim.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, VehicleFileError,
                              load_hydro_model, vehicle_dir)
@@ -188,44 +189,6 @@ class VehicleVariant:
             val = getattr(self, name)
             if val is not None and abs(val) > 0.5:
                 raise ValueError(f"VehicleVariant.{name} must be within +-0.5 m, got {val}")
-
-
-@dataclass(frozen=True)
-class MarineState:
-    """Vehicle state in the paper's terms (NED world, FRD body, SI, rad).
-
-    theta: pitch (rad, + nose-up); w: heave velocity of the CB relative to water, FRD (m/s,
-    + down); q: pitch rate, FRD (rad/s, + nose-up); z: depth of the CB (m, + down);
-    u: surge velocity relative to water, FRD (m/s); delta: actual stern-plane angle (rad,
-    + gives nose-up moment); t: simulation time (s); position_ned: CB position (3,) m;
-    quat: attitude q_nb (4,) wxyz, FRD in NED; delta_cmd: current plane command (rad);
-    thrust_N: thrust force on the hull along body x (N; the propeller's (1 - t) T when the
-    vehicle has one); v: sway (m/s, FRD, rel. water); phi, psi: roll, yaw (rad);
-    p, r: roll and yaw rates (rad/s, FRD); rpm: propeller shaft speed (rev/min; nan without
-    a propeller).
-    """
-
-    theta: float
-    w: float
-    q: float
-    z: float
-    u: float
-    delta: float
-    t: float
-    position_ned: np.ndarray
-    quat: np.ndarray
-    delta_cmd: float
-    thrust_N: float
-    v: float
-    phi: float
-    psi: float
-    p: float
-    r: float
-    rpm: float = float("nan")
-
-    def x(self) -> np.ndarray:
-        """Paper state vector [theta, w, q, z] (4,)."""
-        return np.array([self.theta, self.w, self.q, self.z])
 
 
 def _finite(name: str, val: float) -> float:
@@ -744,17 +707,8 @@ class Vehicle:
     def _set_state(self, depth: float, theta: float, delta: float, cmd: float, thrust: float,
                    v_ned: np.ndarray, pqr: np.ndarray) -> None:
         m, d = self._m, self._d
-        mujoco.mj_resetData(m, d)
-        a = self._qadr
-        d.qpos[a:a + 3] = frames.pos_ned_to_mj([0.0, 0.0, depth])
-        d.qpos[a + 3:a + 7] = frames.quat_ned_to_mj(frames.euler_zyx_to_quat_ned(0.0, theta, 0.0))
-        d.qpos[self._hinge_q] = delta
-        v = self._vadr
-        d.qvel[v:v + 3] = frames.vec_ned_to_mj(v_ned)
-        d.qvel[v + 3:v + 6] = frames.body_rates_frd_to_mj(pqr)
-        d.ctrl[self._thruster] = thrust
-        d.ctrl[self._servo] = cmd
-        d.act[self._servo_act] = cmd
+        write_state(m, d, self._trim_problem, depth, theta, delta, cmd, thrust,
+                    frames.vec_ned_to_mj(v_ned), frames.body_rates_frd_to_mj(pqr))
         self._cmd = cmd
         with active():
             mujoco.mj_forward(m, d)
@@ -1018,6 +972,22 @@ class Vehicle:
                                           f"{_MAX_HINGE_ANGLE_RAD} rad (servo loop diverged)")
 
     # -- output ------------------------------------------------------------------------------
+    @property
+    def current_ned_mps(self) -> tuple[float, float, float]:
+        """The water velocity at the vehicle now (3,) m/s, NED: as ``set_current`` set it,
+        ramped by ``set_water_acceleration`` since."""
+        return self._current_tuple
+
+    @property
+    def plane_command_rad(self) -> float:
+        """The stern-plane command now held (rad, clamped to the plane range)."""
+        return self._cmd
+
+    @property
+    def thrust_N(self) -> float:
+        """Propulsive force on the hull along body x now, N (the propeller's (1 - t) T)."""
+        return float(self._ctrl[self._thruster]) + float(self._hydro.ext[0])
+
     def physics(self) -> active:
         """Context manager for direct MuJoCo calls on ``model``/``data`` (``mj_forward``,
         ``mjd_transitionFD``, ...): inside it they include the added-mass acceleration term
@@ -1032,7 +1002,6 @@ class Vehicle:
             self._qpos[a:a + 7].tolist(), self._qvel[b:b + 6].tolist(), self._current_tuple)
         return MarineState(theta=theta, w=w, q=q, z=pos[2], u=u,
                            delta=float(self._qpos[self._hinge_q]), t=float(d.time),
-                           position_ned=np.array(pos), quat=np.array(q_nb),
-                           delta_cmd=self._cmd,
-                           thrust_N=float(self._ctrl[self._thruster]) + float(self._hydro.ext[0]),
-                           v=v, phi=phi, psi=psi, p=p, r=r, rpm=self.propeller_rpm)
+                           position_ned_m=np.array(pos), quat_nb_wxyz=np.array(q_nb),
+                           delta_cmd=self._cmd, thrust_N=self.thrust_N,
+                           v=v, phi=phi, psi=psi, p=p, r=r, propeller_rpm=self.propeller_rpm)

@@ -37,7 +37,6 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 REPO = Path(__file__).resolve().parents[1]
 BASE = REPO / "experiments" / "configs" / "studies" / "scenario_default_vehicle.toml"

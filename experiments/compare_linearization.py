@@ -19,11 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:

@@ -14,11 +14,8 @@ each other run. Writes to ``--out`` (atomic, as every run folder): ``compare_*.p
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def build_parser() -> argparse.ArgumentParser:

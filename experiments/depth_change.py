@@ -18,7 +18,9 @@ The run folder is atomic: everything is written into a temporary folder beside `
 and renamed to ``--out`` at the end. An existing ``--out`` is refused unless ``--force``.
 A run that fails or is interrupted (Ctrl-C, SIGTERM) leaves ``OUT.incomplete/`` with
 everything recorded so far, metrics of the part that ran included. Files: ``metrics.json``,
-PNG plots, ``recording.rrd`` (always, also when streaming live), ``arrays.npz``,
+PNG plots (with ``vehicle_start.png`` and ``vehicle_end.png``: the MuJoCo vehicle rendered
+off-screen, where an OpenGL backend works), ``recording.rrd`` (always, also when streaming
+live), ``arrays.npz``,
 ``config.toml``, ``provenance.json`` (with the end status and wall time).
 
 Rerun: the standard script options; without any a viewer is spawned (a viewer that cannot
@@ -28,13 +30,11 @@ start is a warning), ``--serve`` serves the web viewer on free ports of 127.0.0.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import traceback
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "depth_change.toml"
 #: entity root of the comparison run on the eq. 13 plant (sorts after the main run's "plots")
@@ -89,6 +89,7 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
         config_text, controller_bounds_of, fly, load_run_scenario, run_status, vehicle_drawing,
     )
     from auvsim.recording import Recorder, live_sink_from_args, track_exaggeration_of
+    from auvsim.sim.pictures import vehicle_picture
 
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     stop = StopRequest()
@@ -135,7 +136,9 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
                 print(f"web viewer: {recorder.web_url}", file=sys.stderr, flush=True)
             recorder.log_config(config_text(config), about=_about(scenario, plant.name, kind, seed))
             recorder.log_static(drawing, bounds)
+            vehicle_picture(plant, folder.path / "vehicle_start.png", start_of=(scenario, controller.Ts))
             results[""] = fly(scenario, plant, controller, seed, recorder, stop=stop)
+            vehicle_picture(plant, folder.path / "vehicle_end.png")
             status, error = run_status(results[""]), results[""].error
             if compare and status is not RunStatus.FAILED:
                 stop.check()

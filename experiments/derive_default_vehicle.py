@@ -12,9 +12,7 @@ tests/test_default_vehicle.py checks them against eq. 13).
 from __future__ import annotations
 
 import argparse
-import os
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

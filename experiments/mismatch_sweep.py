@@ -27,12 +27,9 @@ Exit status: 0 complete, 2 bad input (study, options, output folder, scheduler, 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import warnings
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def _int_at_least(lo: int):

@@ -15,11 +15,9 @@ folder is atomic and refused if it exists (``--force`` replaces it), as in depth
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent / "configs" / "paper_reproduction.toml"
 

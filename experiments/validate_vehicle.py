@@ -15,11 +15,8 @@ pitch_stiffness_Nm_per_rad, pitch_stiffness_expected_Nm_per_rad, ...},
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:

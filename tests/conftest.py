@@ -1,14 +1,10 @@
-"""Shared pytest set-up: headless rendering for MuJoCo/dm_control, repository paths."""
+"""Shared pytest set-up: repository paths, fault injection (MUJOCO_GL: auvsim.plant.physics)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-# dm_control probes for a display at import time; there is none in CI.
-os.environ.setdefault("MUJOCO_GL", "disable")
-
-import pytest  # noqa: E402
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,9 +7,6 @@ synthetic target (round trip).
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

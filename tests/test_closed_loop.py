@@ -16,7 +16,8 @@ import pytest
 from auvsim.closed_loop import run_closed_loop
 from auvsim.experiment import paper_plant
 from auvsim.metrics import Bounds
-from auvsim.plants import PlantState, pitch_quaternion_wxyz
+from auvsim.plant.state import MarineState
+from auvsim.plants import pitch_quaternion_wxyz
 from auvsim.recording import write_runs
 from auvsim.scenario import Scenario
 from mpc import MPC, MPCConfig, paper_model
@@ -94,7 +95,7 @@ class _ExplodingPlant:
             raise RuntimeError("simulation diverged (mjWARN_BADQACC) at t = 1.5 s")
         self.inner.advance(delta_cmd, duration_s, current_ned_mps)
 
-    def state(self) -> PlantState:
+    def state(self) -> MarineState:
         return self.inner.state()
 
 

@@ -1,16 +1,24 @@
-"""The dm_env environment against the closed-loop runner and its own specification."""
+"""The dm_control environment: against the runner, its own specification and dm_env's
+conformance tests; the MuJoCo physics' named accessors; the suite loader; pictures."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import dm_env
 import numpy as np
 import pytest
+from absl.testing import absltest
+from dm_env import test_utils
 
+from auvsim import frames, suite
 from auvsim.closed_loop import run_closed_loop
 from auvsim.env import make_env
 from auvsim.experiment import build_controller, build_plant
 from auvsim.metrics import run_metrics
-from auvsim.scenario import Scenario
+from auvsim.plant.physics import VehiclePhysics, render_or_none
+from auvsim.scenario import Scenario, ScenarioError
 
 
 def _scenario(kind: str) -> Scenario:
@@ -23,17 +31,20 @@ def _scenario(kind: str) -> Scenario:
 
 @pytest.mark.parametrize("kind", ["paper", "mujoco"])
 def test_mpc_through_the_env_reproduces_the_runner(kind: str) -> None:
+    """An outside controller loop written here against the public dm_env interface only
+    (observations, no runner code) flies the same trajectory as the runner, and the return
+    is the ISE the runner's metrics compute independently."""
     scenario = _scenario(kind)
     reference = run_closed_loop(scenario, build_plant(scenario), build_controller(scenario), seed=4)
 
     env = make_env(scenario, seed=4)
     ctrl = build_controller(scenario)
     ts = env.reset()
-    ctrl.reset(u_prev=np.array([env.plant.state().delta]))
+    ctrl.reset(u_prev=np.array([env.physics.marine_state().delta]))
     depth, ret = [], 0.0
     r_now = scenario.reference.initial_depth_m     # r(k): the MPC without look-ahead holds it
     while True:
-        depth.append(env.plant.state().z)
+        depth.append(env.physics.marine_state().z)
         y = np.array([ts.observation["depth_m"][0], ts.observation["pitch_rad"][0]])
         r = np.array([r_now, 0.0])
         r_now = ts.observation["reference_m"][0]   # r(k+1), the next sample's r(k)
@@ -62,7 +73,7 @@ def test_specs_and_action_validation() -> None:
         env.step(np.array([np.nan]))
     # a command beyond the bound is clipped to it, as the actuator would
     env.step(np.array([5.0]))
-    assert env.plant.state().delta == pytest.approx(0.4)
+    assert env.physics.marine_state().delta == pytest.approx(0.4)
 
 
 def test_episode_terminates_at_the_stated_limits_with_discount_zero() -> None:
@@ -71,17 +82,18 @@ def test_episode_terminates_at_the_stated_limits_with_discount_zero() -> None:
     is charged at the worst cost, so the return is the same as for staying at the limit."""
     scenario = _scenario("paper").with_values({"run.duration_s": 300.0})
     env = make_env(scenario)
+    task = env.task
     ts, ret, k = env.reset(), 0.0, 0
     while not ts.last():
-        ts = env.step(np.array([env.delta_limit_rad]))
+        ts = env.step(np.array([task.delta_limit_rad]))
         ret += ts.reward
         k += 1
     assert ts.step_type == dm_env.StepType.LAST and ts.discount == 0.0
-    assert k < env.n_samples
-    s = env.plant.state()
-    assert ("surface" in env.last_termination and s.z < 0) or ("pitch" in env.last_termination
-                                                                  and abs(s.theta) > env.pitch_limit_rad)
-    assert -1.0 <= ret < -(env.n_samples - k) / env.n_samples + 1e-12
+    assert k < task.n_samples
+    s = env.physics.marine_state()
+    assert ("surface" in task.termination and s.z < 0) or ("pitch" in task.termination
+                                                             and abs(s.theta) > task.limits.pitch_limit_rad)
+    assert -1.0 <= ret < -(task.n_samples - k) / task.n_samples + 1e-12
 
 
 def test_actions_must_have_shape_one() -> None:
@@ -91,3 +103,115 @@ def test_actions_must_have_shape_one() -> None:
         with pytest.raises(ValueError, match="shape"):
             env.step(bad)
     env.step(np.array([0.1]))
+
+
+def test_a_diverged_vehicle_ends_the_episode_as_a_terminal_state(diverging_vehicle: float) -> None:
+    env = make_env(_scenario("mujoco").with_values({"run.duration_s": 20.0}))
+    ts, k = env.reset(), 0
+    while not ts.last():
+        ts = env.step(np.zeros(1))
+        k += 1
+    assert ts.discount == 0.0 and "diverged" in env.task.termination
+    assert k == round(diverging_vehicle / env.task.Ts)  # the interval that reached the injected time
+
+
+class _Conformance(test_utils.EnvironmentTestMixin):
+    """dm_env's own conformance tests (reset, step after reset, FIRST after LAST ...) with
+    random actions from the action spec over episodes short enough to end several times."""
+
+    kind = "paper"
+
+    def make_object_under_test(self):
+        return make_env(_scenario(self.kind).with_values({"run.duration_s": 2.0}), seed=1)
+
+    def make_action_sequence(self):
+        for _ in range(45):  # 20 samples an episode: two ends and a restart
+            yield self.make_action()
+
+
+class TestConformancePaper(_Conformance, absltest.TestCase):
+    kind = "paper"
+
+
+class TestConformanceMujoco(_Conformance, absltest.TestCase):
+    kind = "mujoco"
+
+
+def test_vehicle_physics_named_accessors_match_the_vehicle() -> None:
+    """The physics' accessors (named bindings through frames) against the vehicle's own
+    marine state (its qpos/qvel addresses), bit for bit, in a moving, pitched, current-swept
+    state; and against a hand conversion of the named MuJoCo coordinates."""
+    plant = build_plant(_scenario("mujoco").with_values({"disturbance.current_ned_mps": [0.2, -0.1, 0.05]}))
+    physics = plant.physics
+    assert isinstance(physics, VehiclePhysics)
+    plant.reset(np.array([0.05, 0.0, 0.0, 20.0]), 0.0)
+    plant.advance(0.2, 1.0, np.array([0.2, -0.1, 0.05]))
+    a, b = physics.marine_state(), plant.vehicle.marine_state()
+    for name in a.__dataclass_fields__:
+        va, vb = getattr(a, name), getattr(b, name)
+        assert np.array_equal(va, vb, equal_nan=True), name
+    # by hand: MuJoCo z up -> depth down; the hinge angle is delta; body x velocity rel. water
+    qpos = physics.named.data.qpos["auv_root"]
+    assert physics.depth_m() == -qpos[2]
+    assert physics.plane_angle_rad() == physics.named.data.qpos["stern_plane"][0]
+    R_nb = frames.rotmat_from_quat_wxyz(physics.quat_nb_wxyz())
+    v_rel_ned = frames.vec_mj_to_ned(physics.named.data.qvel["auv_root"][:3]) - np.array([0.2, -0.1, 0.05])
+    assert physics.surge_mps() == pytest.approx((R_nb.T @ v_rel_ned)[0], abs=1e-12)
+    assert physics.heave_mps() == pytest.approx((R_nb.T @ v_rel_ned)[2], abs=1e-12)
+    assert physics.pitch_rad() == pytest.approx(frames.quat_ned_to_euler_zyx(physics.quat_nb_wxyz())[1], abs=1e-15)
+    assert physics.timestep() == plant.vehicle.dt
+
+
+def test_environment_steps_whole_physics_steps_and_refuses_others() -> None:
+    env = make_env(_scenario("mujoco"))
+    assert env.control_timestep() == pytest.approx(env.task.Ts)
+    assert env.physics.timestep() * round(env.task.Ts / env.physics.timestep()) == pytest.approx(env.task.Ts)
+    with pytest.raises(ValueError, match="whole number of physics steps"):
+        make_env(_scenario("mujoco").with_values({"run.physics_dt_s": 0.003}))
+
+
+def test_suite_loads_shipped_and_given_scenarios() -> None:
+    env = suite.load("depth_change", plant="paper", seed=2, overrides={"run.duration_s": 3.0})
+    ts = env.reset()
+    assert ts.first() and set(ts.observation) == {"depth_m", "pitch_rad", "pitch_rate_rad_s", "heave_mps",
+                                                  "reference_m"}
+    n = 0
+    while not ts.last():
+        ts = env.step(np.zeros(1))
+        n += 1
+    assert n == round(3.0 / env.task.Ts) and ts.discount == 1.0
+    with pytest.raises(ScenarioError, match="depth_change"):
+        suite.load("no_such_scenario")
+
+
+def test_render_gives_a_picture_of_the_vehicle_or_a_warning(monkeypatch: pytest.MonkeyPatch,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from auvsim.plant import physics as physics_module
+
+    plant = build_plant(_scenario("mujoco"))
+    plant.reset(np.array([0.0, 0.0, 0.0, 20.0]), 0.0)
+    monkeypatch.setattr(physics_module, "_warned_no_picture", False)
+    with monkeypatch.context() as m:
+        m.setenv("MUJOCO_GL", "disable")
+        assert render_or_none(plant.physics) is None
+        assert render_or_none(plant.physics) is None
+    err = capsys.readouterr().err
+    assert err.count("warning: no picture of the vehicle") == 1 and err.count("\n") == 1  # one line, once
+    monkeypatch.setattr(physics_module, "_warned_no_picture", False)
+    img = render_or_none(plant.physics, height=120, width=160)
+    if img is None:  # no off-screen OpenGL on this machine: the one-line warning says so
+        err = capsys.readouterr().err
+        assert err.startswith("warning: no picture of the vehicle")
+        pytest.skip(err.strip())
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    # the hull (ellipsoid along the picture's horizontal, at its centre) stands out from the
+    # water above and below it
+    centre, corner = img[55:65, 60:100].astype(float), img[:15, :15].astype(float)
+    assert np.abs(centre.mean(axis=(0, 1)) - corner.mean(axis=(0, 1))).max() > 30.0
+
+
+def test_the_plant_side_does_not_import_rerun() -> None:
+    code = ("import sys; import auvsim.mujoco_plant, auvsim.plants, auvsim.plant.physics, auvsim.sim.task, "
+            "auvsim.closed_loop, auvsim.env; print('rerun' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert out.stdout.strip() == "False", out.stderr

@@ -3,9 +3,6 @@ rigid-plane reference, kinematic structure, and the vehicle's own small-amplitud
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

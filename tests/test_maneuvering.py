@@ -406,9 +406,9 @@ def _impulse_drift(name: str, dt: float, nu0: np.ndarray, T: float = 10.0) -> tu
     def impulses() -> tuple[np.ndarray, np.ndarray]:
         s = v.marine_state()
         nu = np.array([s.u, s.v, s.w, s.p, s.q, s.r])
-        R = frames.rotmat_from_quat_wxyz(s.quat)
+        R = frames.rotmat_from_quat_wxyz(s.quat_nb_wxyz)
         P = R @ (M[:3] @ nu)
-        return P, R @ (M[3:] @ nu) + np.cross(s.position_ned, P)
+        return P, R @ (M[3:] @ nu) + np.cross(s.position_ned_m, P)
 
     P0, H0 = impulses()
     L = 0.5 * v.hydro_model.hull.length_m

@@ -4,9 +4,6 @@ verified tolerance, and no sample holds the plane."""
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 from pathlib import Path
 

@@ -40,11 +40,11 @@ def test_neutral_vehicle_at_rest_stays_put() -> None:
     # level and plane at 0, not the trimmed rest attitude: the servo droop and the tiny CG
     # offset left by rounding move it a little (~1e-6 m), a wrong buoyancy or CB would a lot
     v.reset_rest(depth_m=DEPTH)
-    p0 = v.marine_state().position_ned
+    p0 = v.marine_state().position_ned_m
     v.step(int(round(60.0 / v.dt)))
     s = v.marine_state()
     assert math.isclose(s.t, 60.0, abs_tol=1e-9)
-    assert np.linalg.norm(s.position_ned - p0) < 1e-3
+    assert np.linalg.norm(s.position_ned_m - p0) < 1e-3
 
 
 def test_small_pitch_offset_period() -> None:
@@ -102,7 +102,7 @@ def test_step_force_acceleration(axis: int, pitch_deg: float) -> None:
     F = 5.0  # N
     f_frd = np.zeros(3)
     f_frd[axis] = F
-    R_nb = frames.rotmat_from_quat_wxyz(v.marine_state().quat)
+    R_nb = frames.rotmat_from_quat_wxyz(v.marine_state().quat_nb_wxyz)
     f_world_mj = frames.vec_ned_to_mj(R_nb @ f_frd)
     d = v.data
     b = v.ids["free_dof"]
@@ -412,7 +412,7 @@ def test_step_force_heave_steep_attitudes(pitch_deg: float) -> None:
     v = Vehicle(VehicleVariant(gravity_mps2=0.0))
     v.reset_rest(depth_m=DEPTH, pitch_rad=math.radians(pitch_deg))
     f_frd = np.array([0.0, 0.0, 5.0])
-    R_nb = frames.rotmat_from_quat_wxyz(v.marine_state().quat)
+    R_nb = frames.rotmat_from_quat_wxyz(v.marine_state().quat_nb_wxyz)
     b = v.ids["free_dof"]
     v.data.qfrc_applied[b:b + 3] = frames.vec_ned_to_mj(R_nb @ f_frd)
     v.step(20)

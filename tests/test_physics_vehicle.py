@@ -99,7 +99,7 @@ def test_uniform_current_is_galilean() -> None:
             v.step(20)
             s = v.marine_state()
             rows.append([s.theta, s.w, s.q, s.u, s.v, s.delta, s.phi, s.psi])
-            pos.append(s.position_ned)
+            pos.append(s.position_ned_m)
         return np.array(rows), np.array(pos)
 
     a, pa = run(np.zeros(3))
@@ -252,8 +252,8 @@ def test_marine_state_matches_frames_module() -> None:
         np.testing.assert_allclose([s.u, s.v, s.w], uvw, atol=1e-12)
         np.testing.assert_allclose([s.p, s.q, s.r], pqr, atol=1e-12)
         np.testing.assert_allclose([s.phi, s.theta, s.psi], [phi, theta, psi], atol=1e-12)
-        np.testing.assert_allclose(s.position_ned, frames.pos_mj_to_ned(d.qpos[a:a + 3]))
-        np.testing.assert_allclose(s.quat, q_nb, atol=1e-15)
+        np.testing.assert_allclose(s.position_ned_m, frames.pos_mj_to_ned(d.qpos[a:a + 3]))
+        np.testing.assert_allclose(s.quat_nb_wxyz, q_nb, atol=1e-15)
         assert s.z == pytest.approx(frames.depth_from_mj_z(d.qpos[a + 2]))
 
 

@@ -28,7 +28,7 @@ def test_linear_plant_matches_ode_solution_with_vertical_current() -> None:
     E = np.array([0.0, 0.0, 0.0, 1.0])
     sol = solve_ivp(lambda t, x: plant.A @ x + plant.B[:, 0] * delta + E * v_down, (0, 3.0), x0,
                     rtol=1e-11, atol=1e-12)
-    assert np.allclose(plant.state().x, sol.y[:, -1], atol=1e-8)
+    assert np.allclose(plant.state().x(), sol.y[:, -1], atol=1e-8)
     assert plant.state().t == pytest.approx(3.0)
     assert plant.state().position_ned_m[0] == pytest.approx(5.0 * 3.0)  # track at U = 5 m/s
 
@@ -88,3 +88,12 @@ def test_toml_writer_round_trip(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "provenance.json").read_text())["seed"] == 7
     assert rec["packages"]["numpy"] == np.__version__
     assert "commit" in rec["git"]
+
+
+def test_plant_and_controller_agree_on_the_state_order() -> None:
+    """The plant side's one state order is the controller library's (which cannot import it)."""
+    from auvsim.plant.state import Q, STATE_NAMES, THETA, W, Z
+    from mpc.model import PAPER_STATE_NAMES
+
+    assert STATE_NAMES == PAPER_STATE_NAMES
+    assert [STATE_NAMES[i] for i in (THETA, W, Q, Z)] == ["theta", "w", "q", "z"]

@@ -4,9 +4,6 @@ measured on the simulated vehicle, against closed forms computed independently
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 import math
 
@@ -74,9 +71,9 @@ def test_breaching_vehicle_falls_back_at_g() -> None:
         v.step(1)
         s = v.marine_state()
         # clear of the water: the lowest point of the hull above the surface
-        lowest = s.position_ned[2] + 0.5 * L * abs(math.sin(s.theta)) + r
+        lowest = s.position_ned_m[2] + 0.5 * L * abs(math.sin(s.theta)) + r
         if lowest < -0.02:
-            zs.append(s.position_ned[2])
+            zs.append(s.position_ned_m[2])
             ts.append(s.t)
         if len(zs) >= 40:
             break
@@ -159,12 +156,12 @@ def test_neutral_vehicle_rides_an_airy_wave(name: str) -> None:
     n = int(round(Ts / v.dt))
     zs, w_rel = [], []
     for kk in range(int(2 * T / Ts)):
-        p = v.marine_state().position_ned
+        p = v.marine_state().position_ned_m
         v.set_current(wm.sample(kk * Ts, p))
         v.set_water_acceleration(wm.acceleration(kk * Ts, p))
         v.step(n)
         s = v.marine_state()
-        zs.append(s.position_ned[2])
+        zs.append(s.position_ned_m[2])
         w_rel.append(math.hypot(s.u, s.w))
     orbit = a * math.exp(-k * d0)
     assert (max(zs) - min(zs)) / 2 == pytest.approx(orbit, rel=0.05)

@@ -1,0 +1,1 @@
+"""The simulation loop: the dm_control task, the controller protocol, the runner."""
