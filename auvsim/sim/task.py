@@ -191,12 +191,12 @@ class DepthTask(control.Task):
     def before_step(self, action: np.ndarray, physics: MarinePhysics) -> None:
         """Hold ``action`` (delta_cmd, (1,) rad, clipped to the bound) over the interval."""
         self.stage = "action"
-        a = np.asarray(action, dtype=float)
-        if a.shape != (1,) or not math.isfinite(a[0]):
+        a = action if type(action) is np.ndarray else np.asarray(action, dtype=float)
+        delta = float(a[0]) if a.shape == (1,) else math.nan
+        if not math.isfinite(delta):
             raise ValueError(f"action: expected one finite plane command of shape (1,) (rad), got shape "
                              f"{a.shape}: {action!r}")
         lim = self.delta_limit_rad
-        delta = float(a[0])
         delta = lim if delta > lim else (-lim if delta < -lim else delta)
         s = self.sample
         e = (s.state.z - self.reference_depth_m[self._k]) / self.depth_scale_m
@@ -235,8 +235,8 @@ class DepthTask(control.Task):
         z, th, q, w = self._sensors.measure(s.z, s.theta, s.q, s.w)
         self.sample = Sample(k, s, current, accel, z, th, q, w)
         self._state = None
-        self._obs = {"depth_m": np.array([z]), "pitch_rad": np.array([th]), "pitch_rate_rad_s": np.array([q]),
-                     "heave_mps": np.array([w]),
+        m = np.array((z, th, q, w))  # one fresh array a sample; the observation's entries view it
+        self._obs = {"depth_m": m[0:1], "pitch_rad": m[1:2], "pitch_rate_rad_s": m[2:3], "heave_mps": m[3:4],
                      "reference_m": self.reference_depth_m[k + 1: k + 1 + self.preview].copy()}
         return self._obs
 
