@@ -18,11 +18,9 @@ Outputs: ``report.md``, ``calibration.json``, ``offnominal.json``, ``fit.png``,
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "calibrate_vehicle.toml"
 

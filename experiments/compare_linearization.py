@@ -19,11 +19,9 @@ compiled vehicle (a consistency check; ellipsoid fluid model only).
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "compare_linearization.toml"
 

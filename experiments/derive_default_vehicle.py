@@ -13,10 +13,8 @@ are this derivation's fixed point).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "derive_default_vehicle.toml"
 

@@ -16,11 +16,9 @@ folder is atomic and refused if it exists (``--force`` replaces it), as in depth
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "disable")
 
 from auvsim.paths import CONFIG_DIR  # noqa: E402
 

@@ -180,6 +180,8 @@ def whole_multiple(value: float, step: float) -> int | None:
     """``n`` when ``value`` is ``n >= 0`` whole ``step`` s (to 1e-9 of a step, relative for
     large n), else None: the one test for "a whole number of samples / physics steps"."""
     ratio = value / step
+    if not math.isfinite(ratio):
+        return None
     n = round(ratio)
     return n if abs(ratio - n) <= 1e-9 * max(1.0, n) else None
 

@@ -5,17 +5,13 @@ an injected vehicle divergence)."""
 from __future__ import annotations
 
 import importlib.util
-import os
 import socket
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
-# dm_control probes for a display at import time; there is none in CI.
-os.environ.setdefault("MUJOCO_GL", "disable")
-
-import pytest  # noqa: E402
+import pytest
 
 from auvsim.paths import EXPERIMENTS_DIR  # noqa: E402
 

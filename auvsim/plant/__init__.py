@@ -1,4 +1,4 @@
-"""The plant side: the MuJoCo vehicles, their hydrodynamics, the linear plants, sensors and water.
+"""The plant side: the vehicle in MuJoCo, its hydrodynamics, the linear plants, the state record.
 
-Imports mujoco, never rerun.
+Imports mujoco (and dm_control for :mod:`auvsim.plant.physics`), never rerun.
 """

@@ -1,1 +1,1 @@
-"""The simulation loop: the closed-loop runner, the dm_env environment and the run factories."""
+"""The simulation loop: the dm_control task, the controller protocol, the runner, the run factories."""
