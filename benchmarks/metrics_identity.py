@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/metrics_identity.py --out DIR [--quick]     # fly everything into DIR
-    python benchmarks/metrics_identity.py --compare DIR_A DIR_B   # exit 0 only if identical
+    python benchmarks/metrics_identity.py --compare DIR_A DIR_B [--rtol R]   # exit 0 only if identical
 
 ``--out`` runs, through their command lines (the stable interface that survives a reshaped
 package), every experiment script the project ships on its default configuration:
@@ -39,11 +39,12 @@ EXPERIMENTS = ROOT / "experiments"
 #: keys, columns and array names that measure the machine or the checkout, not the model
 VOLATILE = re.compile(
     r"(^|_)(wall|cpu|worker|elapsed|timestamp|started|finished|host|pid|path|dir|cwd|git|version|"
-    r"versions|python|platform|created|command|argv|url|digest|revision|eta)(_|$)|solve_time|step_ms|time_ms",
+    r"versions|python|platform|created|command|argv|url|digest|revision|eta|id|fingerprint|hash)(_|$)"
+    r"|solve_time|step_ms|time_ms",
     re.IGNORECASE,
 )
 #: files that describe the run's provenance rather than its results
-SKIP_FILES = {"provenance.json"}
+SKIP_FILES = {"provenance.json", "version.json"}
 
 
 def _run(label: str, args: list[str]) -> None:
@@ -87,6 +88,12 @@ def _flatten(value, prefix: str, into: dict) -> None:
         into[prefix] = value
 
 
+def _run_key(record: dict) -> str:
+    """A study record's identity by content: plant, controller, overrides and seed."""
+    what = {k: record.get(k) for k in ("plant", "controller", "overrides", "seed", "tags")}
+    return json.dumps(what, sort_keys=True) if any(v is not None for v in what.values()) else str(record.get("id"))
+
+
 def collect(folder: Path) -> dict[str, object]:
     """Every result value under ``folder``: ``{relative/file:key -> value or ndarray}``."""
     values: dict[str, object] = {}
@@ -97,11 +104,13 @@ def collect(folder: Path) -> dict[str, object]:
         if path.suffix == ".json":
             _flatten(json.loads(path.read_text()), rel, values)
         elif path.suffix == ".jsonl":
-            # a study's records arrive in completion order: key each by its run id
+            # a study's records arrive in completion order: key each by what the run is (plant,
+            # controller, overrides, seed), not by its id, which hashes the code's own files
             for i, line in enumerate(path.read_text().splitlines()):
                 if line.strip():
                     record = json.loads(line)
-                    _flatten(record, f"{rel}[{record.get('id', i) if isinstance(record, dict) else i}]", values)
+                    key = _run_key(record) if isinstance(record, dict) else str(i)
+                    _flatten(record, f"{rel}[{key}]", values)
         elif path.suffix == ".csv":
             with path.open(newline="") as f:
                 for i, row in enumerate(csv.DictReader(f)):
@@ -116,23 +125,33 @@ def collect(folder: Path) -> dict[str, object]:
     return values
 
 
-def _same(a, b) -> bool:
+def _same(a, b, rtol: float = 0.0) -> bool:
+    """Equal (NaN equals NaN); with ``rtol`` > 0, floats within ``rtol`` of the larger magnitude
+    (for arrays: of the larger array's largest magnitude)."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
         if a.shape != b.shape or a.dtype.kind != b.dtype.kind:
             return False
         if a.dtype.kind == "f":
+            if rtol > 0.0:  # relative to the array's own scale (entries near zero included)
+                if not np.array_equal(np.isnan(a), np.isnan(b)):
+                    return False
+                ok = ~np.isnan(a)
+                scale = max(float(np.max(np.abs(a[ok]), initial=0.0)), float(np.max(np.abs(b[ok]), initial=0.0)))
+                return bool(np.all(np.abs(a[ok] - b[ok]) <= rtol * scale))
             return bool(np.array_equal(a, b, equal_nan=True))
         return bool(np.array_equal(a, b))
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return True
+    if isinstance(a, float) and isinstance(b, float):
+        if math.isnan(a) and math.isnan(b):
+            return True
+        return a == b or (rtol > 0.0 and abs(a - b) <= rtol * max(abs(a), abs(b)))
     return a == b
 
 
-def compare(a_dir: Path, b_dir: Path) -> int:
+def compare(a_dir: Path, b_dir: Path, rtol: float = 0.0) -> int:
     a, b = collect(a_dir), collect(b_dir)
     only_a, only_b = sorted(set(a) - set(b)), sorted(set(b) - set(a))
-    differ = [k for k in sorted(set(a) & set(b)) if not _same(a[k], b[k])]
+    differ = [k for k in sorted(set(a) & set(b)) if not _same(a[k], b[k], rtol)]
     for k in only_a[:20]:
         print(f"only in {a_dir}: {k}")
     for k in only_b[:20]:
@@ -146,7 +165,7 @@ def compare(a_dir: Path, b_dir: Path) -> int:
             print(f"differs: {k}: {str(va)[:60]} != {str(vb)[:60]}")
     n_arrays = sum(isinstance(v, np.ndarray) for v in a.values())
     print(f"{len(a)} values ({n_arrays} arrays) in {a_dir}, {len(b)} in {b_dir}: "
-          f"{len(differ)} differ, {len(only_a)} only in the first, {len(only_b)} only in the second")
+          f"{len(differ)} differ{f' by more than rtol {rtol:g}' if rtol else ''}, {len(only_a)} only in the first, {len(only_b)} only in the second")
     return 0 if not (differ or only_a or only_b) else 1
 
 
@@ -156,9 +175,11 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--out", type=Path, help="fly every shipped experiment into this new folder")
     g.add_argument("--compare", type=Path, nargs=2, metavar=("DIR_A", "DIR_B"), help="compare two such folders")
     ap.add_argument("--quick", action="store_true", help="20 s depth-change runs instead of 60 s")
+    ap.add_argument("--rtol", type=float, default=0.0,
+                    help="with --compare: floats within this relative tolerance count as equal (default 0: bit for bit)")
     args = ap.parse_args(argv)
     if args.compare:
-        return compare(*args.compare)
+        return compare(*args.compare, rtol=args.rtol)
     fly(args.out, args.quick)
     print(f"wrote {args.out}")
     return 0
