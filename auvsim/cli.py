@@ -23,6 +23,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
+from auvsim.plant.trim import TrimError
 
 
 class ExitCode(enum.IntEnum):
@@ -108,7 +109,6 @@ class StopRequest:
 #: Errors that, raised while a script reads its inputs, are bad input rather than a bug.
 #: (mpc raises ValueError naming the key; auvsim raises ScenarioError / StudyError / TrimError.)
 def _input_error_types() -> tuple[type[BaseException], ...]:
-    from auvsim.plant.trim import TrimError
 
     return (InputError, ValueError, TrimError, FileNotFoundError, IsADirectoryError, PermissionError,
             NotADirectoryError, tomllib.TOMLDecodeError)

@@ -159,7 +159,8 @@ def print_table(res: dict) -> None:
               f"{r['max_u_difference_from_daqp_loop_rad']:>17.1e}  {st}")
     for r in res["rows"]:
         if r["step_us_median_solver_called"] is not None and r["solver_called_fraction"] < 1.0:
-            print(f"{r['backend']}: a solver ran on {100 * r['solver_called_fraction']:.0f} % of steps (the others: the "
+            print(f"{r['backend']}: a solver ran on {100 * r['solver_called_fraction']:.0f} % of steps "
+                  f"(the others: the "
                   f"unconstrained certificate, mpc.controller step 4a); on those steps median "
                   f"{r['step_us_median_solver_called']:.1f} us, p99 {r['step_us_p99_solver_called']:.1f} us, outside "
                   f"the solver {100 * r['outside_share_solver_called']:.0f} %")

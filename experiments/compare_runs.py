@@ -63,8 +63,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
         if len(labels) != len(results) or len(set(labels)) != len(labels):
             raise InputError(f"--labels {args.labels}: needs {len(results)} distinct labels, one per run "
                              f"({', '.join(results)})")
-        results = dict(zip(labels, results.values()))
-        metrics = dict(zip(labels, metrics.values()))
+        results = dict(zip(labels, results.values(), strict=False))
+        metrics = dict(zip(labels, metrics.values(), strict=False))
     folder = RunFolder(args.out, args.force)
     folder.start({"compare_runs": {"runs": [str(p.resolve()) for p in args.runs], "labels": list(results)}}, 0, cmd)
     status = RunStatus.FAILED
@@ -77,7 +77,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
                        recording_name=f"compare_runs: {', '.join(results)}",
                        properties={"runs": ", ".join(str(p) for p in args.runs)},
                        duration_s=max(r.signals["t"][-1] + r.Ts for r in results.values() if r.n_samples),
-                       first_manoeuvre_s=first.scenario.reference.steps[0][0] if first.scenario.reference.steps else None)
+                       first_manoeuvre_s=(first.scenario.reference.steps[0][0]
+                                          if first.scenario.reference.steps else None))
         rec.log_config(config_text({"compare_runs": {"runs": [str(p) for p in args.runs]}}),
                        about="# compare_runs\n\nThe first run is the reference; the others are lighter and thinner.")
         for label, result in results.items():
@@ -91,7 +92,8 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
         diffs = {n: {k: metrics[names[0]][k] - metrics[n][k] for k, v in metrics[n].items()
                      if isinstance(v, (int, float)) and not isinstance(v, bool)
                      and isinstance(metrics[names[0]].get(k), (int, float))} for n in names[1:]}
-        write_json(folder.path / "comparison.json", {"runs": {n: str(p) for n, p in zip(names, args.runs)},
+        runs = {n: str(p) for n, p in zip(names, args.runs, strict=False)}
+        write_json(folder.path / "comparison.json", {"runs": runs,
                                                      "metrics": jsonable(metrics),
                                                      f"differences_{names[0]}_minus": diffs})
         status = RunStatus.COMPLETED

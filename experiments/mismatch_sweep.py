@@ -61,7 +61,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True, type=Path, help="study TOML (experiments/configs/studies/*.toml)")
     ap.add_argument("--out", required=True, type=Path, help="sweep folder (created, or resumed)")
-    ap.add_argument("--workers", type=_int_at_least(1), default=None, help="local worker processes (default: all cores)")
+    ap.add_argument("--workers", type=_int_at_least(1), default=None,
+                    help="local worker processes (default: all cores)")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
     ap.add_argument("--connect-timeout", type=_seconds, default=10.0, help="seconds to wait for the scheduler")
     ap.add_argument("--max-runs", type=_int_at_least(0), default=None, help="run at most this many missing runs now")

@@ -100,7 +100,8 @@ def closed_loop_matrices(ctrl: _Base) -> tuple[np.ndarray, np.ndarray, np.ndarra
     Ux = gain @ Wx
     Ux[:, nx + nxa:] += np.eye(nu)
     Ur = gain @ Wr
-    Acl = np.zeros((n, n)); Bcl = np.zeros((n, ny))
+    Acl = np.zeros((n, n))
+    Bcl = np.zeros((n, ny))
     Acl[:nx, :nx] = m.Ad
     Acl[:nx] += m.Bd @ Ux
     Bcl[:nx] = m.Bd @ Ur
@@ -129,9 +130,11 @@ def _hard_feasible(ctrl: _Base, x0: np.ndarray | None, u_prev: np.ndarray | None
     rows, rhs = [], []
     for i in range(A.shape[0]):
         if np.isfinite(u[i]):
-            rows.append(A[i]); rhs.append(u[i])
+            rows.append(A[i])
+            rhs.append(u[i])
         if np.isfinite(l[i]):
-            rows.append(-A[i]); rhs.append(-l[i])
+            rows.append(-A[i])
+            rhs.append(-l[i])
     if not rows:
         return True
     res = linprog(np.zeros(qp.n_moves), A_ub=np.array(rows), b_ub=np.array(rhs),

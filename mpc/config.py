@@ -54,6 +54,8 @@ from typing import Any, Mapping, Union
 import numpy as np
 
 from .schema import INTERNAL, ConfigError, check_keys, check_table, fail, label, rule, settings, validate
+import os
+import tomllib
 
 __all__ = ["MPCConfig", "ESTIMATORS", "BACKEND_NAMES", "SLACK_WEIGHT_RULES", "load_controller_configs"]
 
@@ -375,8 +377,6 @@ def load_controller_configs(path: str, text: str | None = None) -> dict[str, MPC
 def _read_controller_tables(path: str, text: str | None, seen: tuple[str, ...]
                             ) -> tuple[dict[str, Any], dict[str, Any]]:
     """([mpc], [constraints]) of a controller file, its ``base`` chain merged in."""
-    import os
-    import tomllib
 
     try:
         if text is None:

@@ -259,16 +259,26 @@ def build_condensed_qp(Ap: np.ndarray, Bp: np.ndarray, Bvp: np.ndarray, Cp: np.n
             hard_lo = flo and not soft_lo
             hard_hi = fhi and not soft_hi
             if hard_lo or hard_hi:   # one hard row holding both hard sides
-                rows_c.append(Cz[i]); rows_e.append(Ew[i]); rows_v.append(0.0)
+                rows_c.append(Cz[i])
+                rows_e.append(Ew[i])
+                rows_v.append(0.0)
                 rows_l.append(lo[i] if hard_lo else -np.inf)
                 rows_u.append(hi[i] if hard_hi else np.inf)
                 kinds.append(kind)
             if soft_lo:              # Cz z + vlo eps >= lo - E w
-                rows_c.append(Cz[i]); rows_e.append(Ew[i]); rows_v.append(vlo[i])
-                rows_l.append(lo[i]); rows_u.append(np.inf); kinds.append(kind)
+                rows_c.append(Cz[i])
+                rows_e.append(Ew[i])
+                rows_v.append(vlo[i])
+                rows_l.append(lo[i])
+                rows_u.append(np.inf)
+                kinds.append(kind)
             if soft_hi:              # Cz z - vhi eps <= hi - E w
-                rows_c.append(Cz[i]); rows_e.append(Ew[i]); rows_v.append(-vhi[i])
-                rows_l.append(-np.inf); rows_u.append(hi[i]); kinds.append(kind)
+                rows_c.append(Cz[i])
+                rows_e.append(Ew[i])
+                rows_v.append(-vhi[i])
+                rows_l.append(-np.inf)
+                rows_u.append(hi[i])
+                kinds.append(kind)
 
     # The slack is always a variable, even with no soft bound: its row eps >= 0 is then
     # always active, which keeps OSQP's solution polishing meaningful (and silent: OSQP
@@ -294,13 +304,20 @@ def build_condensed_qp(Ap: np.ndarray, Bp: np.ndarray, Bvp: np.ndarray, Cp: np.n
         Araw, Eraw, lraw, uraw, kraw = Araw[keep], Eraw[keep], lraw[keep], uraw[keep], kraw[keep]
         hard = (Araw[:, -1] == 0.0) if has_slack else np.ones(len(keep), bool)
     else:
-        Araw = np.zeros((0, nz)); Eraw = np.zeros((0, nw))
-        lraw = uraw = np.zeros(0); kraw = np.zeros(0, int); hard = np.zeros(0, bool)
+        Araw = np.zeros((0, nz))
+        Eraw = np.zeros((0, nw))
+        lraw = uraw = np.zeros(0)
+        kraw = np.zeros(0, int)
+        hard = np.zeros(0, bool)
     if has_slack:  # eps >= 0
-        srow = np.zeros((1, nz)); srow[0, -1] = 1.0
-        Araw = np.vstack([Araw, srow]); Eraw = np.vstack([Eraw, np.zeros((1, nw))])
-        lraw = np.append(lraw, 0.0); uraw = np.append(uraw, np.inf)
-        kraw = np.append(kraw, 3); hard = np.append(hard, False)
+        srow = np.zeros((1, nz))
+        srow[0, -1] = 1.0
+        Araw = np.vstack([Araw, srow])
+        Eraw = np.vstack([Eraw, np.zeros((1, nw))])
+        lraw = np.append(lraw, 0.0)
+        uraw = np.append(uraw, np.inf)
+        kraw = np.append(kraw, 3)
+        hard = np.append(hard, False)
     nc = Araw.shape[0]
 
     H = np.zeros((nz, nz))
@@ -313,7 +330,8 @@ def build_condensed_qp(Ap: np.ndarray, Bp: np.ndarray, Bvp: np.ndarray, Cp: np.n
         H[-1, -1] = rho * s_eps ** 2
         Kg[-1, w_one] = 0.5 * cfg.slack_linear_weight * s_eps
     Kall = np.vstack([Kg, Eraw, F])
-    one_col = np.zeros((1, nw)); one_col[0, w_one] = 1.0
+    one_col = np.zeros((1, nw))
+    one_col[0, w_one] = 1.0
     Kvec = np.vstack([Kg, np.clip(lraw, -QP_INF, QP_INF)[:, None] @ one_col - Eraw,
                       np.clip(uraw, -QP_INF, QP_INF)[:, None] @ one_col - Eraw, F])
 

@@ -96,8 +96,10 @@ def simulate_linear(ctrl, duration_s: float, reference: Callable[[np.ndarray], n
     r_all = np.asarray(reference(t_all), float)
     v_all = None if v is None else np.asarray(v(t_all), float).reshape(len(t_all), -1)
     ctrl.reset(u_prev=u_prev, x0=x.copy() if reset_x0 else None)
-    X = np.zeros((N + 1, nx)); X[0] = x
-    Y = np.zeros((N, ny)); U = np.zeros((N, nu))
+    X = np.zeros((N + 1, nx))
+    X[0] = x
+    Y = np.zeros((N, ny))
+    U = np.zeros((N, nu))
     steps = []
     for k in range(N):
         y = plant.C @ x + bias
@@ -111,6 +113,8 @@ def simulate_linear(ctrl, duration_s: float, reference: Callable[[np.ndarray], n
         x = plant.Ad @ x + plant.Bd @ u
         if v_all is not None and plant.nv:
             x = x + plant.Bvd @ v_all[k]
-        X[k + 1] = x; Y[k] = y; U[k] = u
+        X[k + 1] = x
+        Y[k] = y
+        U[k] = u
         steps.append(st)
     return LoopResult(t=np.arange(N) * Ts, x=X, y=Y, u=U, r=r_all, steps=tuple(steps))

@@ -384,7 +384,8 @@ def test_scripts_refuse_bad_options_in_one_line_before_any_work(tmp_path) -> Non
     env = dict(os.environ, MUJOCO_GL="disable")
     for script, argv, needle in (
             ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: starts: expected"),
-            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"], "--depth 0.5: depth_m: expected"),
+            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"],
+             "--depth 0.5: depth_m: expected"),
             ("derive_default_vehicle.py", ["--speed", "-1"], "--speed -1.0: speed_mps: expected")):
         r = subprocess.run([sys.executable, str(root / "experiments" / script), *argv], capture_output=True,
                            text=True, timeout=120, env=env)

@@ -22,7 +22,8 @@ def _entities(path: Path) -> set[str]:
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory: pytest.TempPathFactory, experiment_script) -> Path:
     out = tmp_path_factory.mktemp("paper") / "run"
-    assert experiment_script("paper_reproduction").main(["--out", str(out), "--duration", "40", "--seed", "3", "--headless"]) == 0
+    assert experiment_script("paper_reproduction").main(["--out", str(out), "--duration", "40", "--seed", "3",
+                                                         "--headless"]) == 0
     return out
 
 
@@ -63,7 +64,8 @@ def test_paper_reproduction_recording_has_both_variants(paper_run: Path) -> None
 def test_depth_change_on_eq13_reproduces_paper_reproduction(paper_run: Path, tmp_path: Path, experiment_script) -> None:
     """The main job's runner on the eq. 13 plant gives the paper reproduction's trajectories."""
     out = tmp_path / "dc"
-    rc = experiment_script("depth_change").main(["--out", str(out), "--plant", "paper", "--scenario", str(PAPER_SCENARIO),
+    rc = experiment_script("depth_change").main(["--out", str(out), "--plant", "paper", "--scenario",
+                                                 str(PAPER_SCENARIO),
                                      "--duration", "40", "--seed", "3", "--headless"])
     assert rc == 0
     a = np.load(out / "arrays.npz")
@@ -84,9 +86,11 @@ def test_depth_change_mujoco_short_run(tmp_path: Path, experiment_script) -> Non
         assert f"paper_prediction_rms_depth_{j}_step_m" in mm
     assert "paper_plant_metrics" in metrics
     ents = _entities(out / "recording.rrd")
-    for e in ("/world/vehicle", "/world/vehicle/body", "/world/vehicle/body/hull", "/world/vehicle/body/stern_plane/deflection",
+    for e in ("/world/vehicle", "/world/vehicle/body", "/world/vehicle/body/hull",
+              "/world/vehicle/body/stern_plane/deflection",
               "/world/vehicle/body/stern_plane/deflection/plane_port", "/world/prediction", "/world/reference",
-              "/world/track", "/plots/depth/actual", "/vs_eq13/plots/depth/actual", "/plots/depth/reference", "/plots/qp_solve_time/solve_time_ms",
+              "/world/track", "/plots/depth/actual", "/vs_eq13/plots/depth/actual", "/plots/depth/reference",
+              "/plots/qp_solve_time/solve_time_ms",
               "/plots/innovation/depth", "/track_view/main/path", "/track_view/vs_eq13/path"):
         assert e in ents, e
     # the stern plane drawn at the actual deflection: rotation about the hinge by delta
@@ -123,7 +127,8 @@ def test_diverged_plant_writes_what_it_recorded(tmp_path: Path, diverging_vehicl
 
 def test_depth_change_with_the_pid_baseline_records_the_pid(tmp_path: Path, experiment_script) -> None:
     out = tmp_path / "pid"
-    rc = experiment_script("depth_change").main(["--out", str(out), "--controller", "pid", "--duration", "20", "--headless"])
+    rc = experiment_script("depth_change").main(["--out", str(out), "--controller", "pid", "--duration", "20",
+                                                 "--headless"])
     assert rc == 0
     cfg = tomllib.loads((out / "config.toml").read_text())
     assert cfg["scenario"]["controller"]["kind"] == "pid"

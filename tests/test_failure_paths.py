@@ -234,7 +234,8 @@ def test_a_full_disk_is_a_named_error_not_a_hang(tmp_path: Path) -> None:
     disk.mkdir()
     if not _can_mount_tmpfs(disk):
         pytest.skip("needs unshare -rm and tmpfs (user namespaces)")
-    cmd = (f"mount -t tmpfs -o size=400k tmpfs {disk} && timeout -s KILL 200 {sys.executable} {SCRIPT} --out {disk}/run "
+    cmd = (f"mount -t tmpfs -o size=400k tmpfs {disk} && "
+           f"timeout -s KILL 200 {sys.executable} {SCRIPT} --out {disk}/run "
            f"--plant paper --scenario {PAPER} --duration 6000 --headless --no-comparison; echo rc=$?; ls {disk}")
     t0 = time.time()
     # a private matplotlib config dir: in the user namespace the shared font-cache lock can stall
@@ -333,7 +334,8 @@ def test_a_failing_file_write_is_named_and_nothing_waits_for_ever(tmp_path: Path
                 print(call.__name__, "error:", exc)
         print(f"took {time.monotonic() - t0:.1f} s")
     """)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=_env(), cwd=REPO_ROOT)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=_env(),
+                       cwd=REPO_ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
     lines = r.stdout.splitlines()
     assert lines[0].startswith("flush error: /dev/full: disk full"), r.stdout

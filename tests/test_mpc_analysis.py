@@ -43,7 +43,7 @@ def test_closed_loop_matrices_reproduce_a_simulation() -> None:
     x = x0.copy()
     X = np.concatenate([x0, xhat0, np.zeros(ctrl.nxa - 4), np.zeros(1)])
     r = np.array([10.0, 0.0])
-    for k in range(100):
+    for _k in range(100):
         st = ctrl.step(m.C @ x, np.tile(r, (cfg.p, 1)))
         x = m.Ad @ x + m.Bd @ st.u
         X = Acl @ X + Bcl @ r

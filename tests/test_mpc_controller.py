@@ -77,7 +77,7 @@ def test_qp_first_move_equals_analytic_law_when_unconstrained(cfg: MPCConfig) ->
     res = simulate_linear(an, 40.0, depth_step_reference(2, 1.0, 0.0, 10.0), noise_std=(0.05, 0.005),
                           v=(lambda tt: (0.05 * np.sin(0.3 * tt))[:, None]) if model.nv else None)
     qp, an2 = _replay([MPC(model, cfg), AnalyticMPC(model, cfg)], res, v)
-    for a, b in zip(qp, an2):
+    for a, b in zip(qp, an2, strict=False):
         assert a.status is QPStatus.SOLVED and a.n_active == 0 and a.epsilon == 0.0
         assert b.status is QPStatus.UNCONSTRAINED
         np.testing.assert_allclose(a.du, b.du, atol=1e-6, rtol=0)
@@ -95,7 +95,7 @@ def test_constrained_qp_equals_analytic_while_no_constraint_is_active() -> None:
     r = np.zeros((cfg.p, 2))
     r[:, 0] = 30.0                           # long enough at the pitch bound to see both
     n_free = n_active = 0
-    for k in range(150):
+    for _k in range(150):
         # same estimator state and last input (noise-free exact model: no disturbance
         # estimate beyond rounding)
         assert np.all(np.abs(qp.x_prior[4:]) < 1e-12)
@@ -126,8 +126,9 @@ def test_analytic_gain_blocks() -> None:
 
 # ---------------------------------------------------------------------------- bounds
 def test_hard_input_bounds_are_never_violated() -> None:
-    ref = lambda t: np.column_stack([np.where(t < 20, 15.0, np.where(t < 40, -10.0, 25.0)),
-                                     np.zeros_like(t)])
+    def ref(t):
+        return np.column_stack([np.where(t < 20, 15.0, np.where(t < 40, -10.0, 25.0)),
+                                         np.zeros_like(t)])
     for cfg in (AGGRESSIVE, CFGS["constrained"], AGGRESSIVE.replace(p=20, m=(2, 3, 15))):
         res = simulate_linear(MPC(MODEL, cfg), 60.0, ref, noise_std=(0.1, 0.01), seed=3)
         u = res.u[:, 0]
@@ -164,7 +165,7 @@ def test_soft_output_bound_relaxed_only_when_it_must_be() -> None:
     x = np.array([0.6, 0.0, 0.0, 0.0])
     m = ctrl.model
     eps, must = [], []
-    for k in range(60):
+    for _k in range(60):
         st = ctrl.step(m.C @ x, np.zeros((cfg.p, 2)))
         eps.append(st.epsilon)
         must.append(not _feasible_without_slack(ctrl))
@@ -210,7 +211,7 @@ def test_identical_results_for_identical_inputs() -> None:
     for other in (b, c):
         np.testing.assert_array_equal(a.u, other.u)
         np.testing.assert_array_equal(a.x, other.x)
-        for s1, s2 in zip(a.steps, other.steps):
+        for s1, s2 in zip(a.steps, other.steps, strict=False):
             np.testing.assert_array_equal(s1.y_pred, s2.y_pred)
             assert s1.epsilon == s2.epsilon and s1.iterations == s2.iterations
 
@@ -239,7 +240,7 @@ def test_backends_fly_the_same_closed_loop(cfg: MPCConfig, depth: float) -> None
 
 def test_dense_reference_solver_verifies_itself() -> None:
     rng = np.random.default_rng(0)
-    for trial in range(20):
+    for _trial in range(20):
         n, nc = 6, 25
         M = rng.standard_normal((n, n))
         H = M @ M.T + 0.1 * np.eye(n)
@@ -252,10 +253,11 @@ def test_dense_reference_solver_verifies_itself() -> None:
         res = solve_qp_dense(H, g, A, l, u)
         assert res.kkt_ok(1e-7 * max(1.0, np.abs(H).max()))
         # Against an independent general-purpose solver.
-        fun = lambda x: 0.5 * x @ H @ x + g @ x
-        cons = [{"type": "ineq", "fun": lambda x: (A @ x - l)[np.isfinite(l)]},
-                {"type": "ineq", "fun": lambda x: (u - A @ x)}]
-        ref = minimize(fun, np.zeros(n), jac=lambda x: H @ x + g, constraints=cons,
+        def fun(x, H=H, g=g):
+            return 0.5 * x @ H @ x + g @ x
+        cons = [{"type": "ineq", "fun": lambda x, A=A, l=l: (A @ x - l)[np.isfinite(l)]},
+                {"type": "ineq", "fun": lambda x, A=A, u=u: (u - A @ x)}]
+        ref = minimize(fun, np.zeros(n), jac=lambda x, H=H, g=g: H @ x + g, constraints=cons,
                        method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
         assert fun(res.x) <= ref.fun + 1e-8 * (1 + abs(ref.fun))
     # Infeasible: x >= 1 and x <= 0.
@@ -346,7 +348,8 @@ def test_measured_disturbance_feedforward_reduces_the_depth_error() -> None:
     # the feedforward, not the toolbox's unit-noise filter
     cfg = CFGS["unconstrained"].replace(disturbance_preview=True, kalman_measurement_std=(0.05, 0.01),
                                         kalman_disturbance_std=(0.01, 0.001), kalman_input_noise_std=0.01)
-    gust = lambda t: np.where((t > 5.0) & (t < 15.0), 0.3, 0.0)[:, None]   # m/s, down
+    def gust(t):
+        return np.where((t > 5.0) & (t < 15.0), 0.3, 0.0)[:, None]   # m/s, down
     hold = depth_step_reference(2, 0.0, 10.0, 10.0)
     err = {}
     for known in (True, False):
@@ -509,7 +512,7 @@ def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answe
     daqp_ref = make_backend("daqp", ctrl.qp.H, ctrl.qp.A, cfg)
     replay = MPC(MODEL, cfg)
     replay.reset(x0=res.x[0])
-    for k, st in enumerate(res.steps):
+    for k, _st in enumerate(res.steps):
         st2 = replay.step(res.y[k], res.r[k])
         _, g, l, u = replay.last_qp()
         certified = st2.iterations == 0 and st2.solver_status == 0

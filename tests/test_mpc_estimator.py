@@ -115,7 +115,7 @@ def test_without_the_pitch_integrator_a_pitch_bias_is_taken_for_real_pitch() -> 
     m = ctrl.model
     x = np.zeros(4)
     ctrl.reset(np.zeros(1))
-    for k in range(600):
+    for _k in range(600):
         xm = x + np.array([0.02, 0, 0, 0])             # biased pitch sensor
         st = ctrl.step(m.C @ xm, np.tile([10.0, 0.0], (cfg.p, 1)), x_meas=xm)
         x = m.Ad @ x + m.Bd @ st.u

@@ -115,19 +115,24 @@ def reference_qp(ctrl: MPC) -> RefQP:
     Yw = np.zeros((p * ny, nw))
     zeros_u, zeros_v = np.zeros((p, nu)), np.zeros((p, nv))
     for j in range(nx):
-        e = np.zeros(nx); e[j] = 1.0
+        e = np.zeros(nx)
+        e[j] = 1.0
         Yw[:, j] = simulate(e, zeros_u, zeros_v)
     for j in range(nu):
-        u_seq = np.zeros((p, nu)); u_seq[:, j] = 1.0
+        u_seq = np.zeros((p, nu))
+        u_seq[:, j] = 1.0
         Yw[:, nx + j] = simulate(np.zeros(nx), u_seq, zeros_v)
     for j in range(p * nv):
-        v_seq = np.zeros(p * nv); v_seq[j] = 1.0
+        v_seq = np.zeros(p * nv)
+        v_seq[j] = 1.0
         Yw[:, nx + nu + p * ny + j] = simulate(np.zeros(nx), zeros_u, v_seq.reshape(p, nv))
     Yz = np.zeros((p * ny, nmov))
     for j in range(nmov):
         Yz[:, j] = simulate(np.zeros(nx), SU[:, j].reshape(p, nu), zeros_v)
-    Uw = np.zeros((p * nu, nw)); Uw[:, nx:nx + nu] = np.tile(np.eye(nu), (p, 1))
-    Rw = np.zeros((p * ny, nw)); Rw[:, nx + nu:nx + nu + p * ny] = np.eye(p * ny)
+    Uw = np.zeros((p * nu, nw))
+    Uw[:, nx:nx + nu] = np.tile(np.eye(nu), (p, 1))
+    Rw = np.zeros((p * ny, nw))
+    Rw[:, nx + nu:nx + nu + p * ny] = np.eye(p * ny)
 
     wy, wdu, wu = (cfg.expand(n, k).reshape(-1) ** 2 for n, k in
                    (("y_weights", ny), ("du_weights", nu), ("u_weights", nu)))
@@ -149,18 +154,25 @@ def reference_qp(ctrl: MPC) -> RefQP:
         """lo - vlo eps <= Cz dU + Ew w <= hi + vhi eps, row by row."""
         for i in range(Cz.shape[0]):
             if np.isfinite(lo[i]):               # Cz dU + vlo eps >= lo - Ew w
-                rows_C.append(np.append(Cz[i], vlo[i])); rows_d0.append(lo[i]); rows_Dw.append(-Ew[i])
+                rows_C.append(np.append(Cz[i], vlo[i]))
+                rows_d0.append(lo[i])
+                rows_Dw.append(-Ew[i])
             if np.isfinite(hi[i]):               # -Cz dU + vhi eps >= -hi + Ew w
-                rows_C.append(np.append(-Cz[i], vhi[i])); rows_d0.append(-hi[i]); rows_Dw.append(Ew[i])
+                rows_C.append(np.append(-Cz[i], vhi[i]))
+                rows_d0.append(-hi[i])
+                rows_Dw.append(Ew[i])
 
-    E = lambda n, k: cfg.expand(n, k).reshape(-1)
+    def E(n, k):
+        return cfg.expand(n, k).reshape(-1)
     add(SU, Uw, E("u_min", nu), E("u_max", nu), E("u_min_ecr", nu), E("u_max_ecr", nu))
     add(DU, np.zeros((p * nu, nw)), E("rate_min", nu) * cfg.Ts, E("rate_max", nu) * cfg.Ts,
         E("rate_min_ecr", nu), E("rate_max_ecr", nu))
     i0 = (cfg.y_bound_start - 1) * ny
     add(Yz[i0:], Yw[i0:], E("y_min", ny)[i0:], E("y_max", ny)[i0:], E("y_min_ecr", ny)[i0:],
         E("y_max_ecr", ny)[i0:])
-    rows_C.append(np.append(np.zeros(nmov), 1.0)); rows_d0.append(0.0); rows_Dw.append(np.zeros(nw))
+    rows_C.append(np.append(np.zeros(nmov), 1.0))
+    rows_d0.append(0.0)
+    rows_Dw.append(np.zeros(nw))
     Dw = np.hstack([np.array(rows_Dw), np.zeros((len(rows_Dw), 1))])
     C, d0 = np.array(rows_C), np.array(rows_d0)
     # The same row twice (u(k+i) within a block, after the last move) is one constraint:
@@ -364,7 +376,8 @@ def test_perturbed_starts_never_hold_the_plane(backend: str) -> None:
         x0 = [rng.uniform(-0.3, 0.3), rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2), 20.0]
         u0 = [rng.uniform(-0.35, 0.35)]
         target = 20.0 + rng.uniform(-25.0, 25.0)
-        ref = lambda t, d=target: np.column_stack([np.full(len(t), d), np.zeros(len(t))])
+        def ref(t, d=target):
+            return np.column_stack([np.full(len(t), d), np.zeros(len(t))])
         runs = {b: simulate_linear(c, 5.0, ref, x0=x0, u0=u0) for b, c in ctrls.items()}
         steps = runs[backend].steps
         assert all(s.status.ok and not s.held for s in steps)

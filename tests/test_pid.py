@@ -112,7 +112,7 @@ def test_limits_never_exceeded_under_random_measurements() -> None:
     ctrl = CascadedPID(paper_model(), cfg)
     ctrl.reset(u_prev=np.array([0.0]))
     u_prev = 0.0
-    for k in range(3000):
+    for _k in range(3000):
         y = np.array([rng.normal(20.0, 30.0), rng.normal(0.0, 0.5)])
         r = np.array([[rng.uniform(0.0, 100.0), 0.0]])
         step = ctrl.step(y, r)

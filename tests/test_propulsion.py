@@ -54,7 +54,7 @@ def test_open_water_points(prop: Propeller) -> None:
 
 def test_closed_form_in_J(prop: Propeller) -> None:
     rng = np.random.default_rng(0)
-    for n, u in zip(rng.uniform(1, 30, 20), rng.uniform(0, 3, 20)):
+    for n, u in zip(rng.uniform(1, 30, 20), rng.uniform(0, 3, 20), strict=False):
         J = 0.944 * u / (n * 0.14)
         kt = 0.4566 + (0.1798 - 0.4566) / 0.6632 * J
         kq = 0.0700 + (0.0312 - 0.0700) / 0.6632 * J
@@ -107,7 +107,7 @@ def _surge_sim(prop: Propeller, hold: SpeedHold, m_u: float, c_d: float, u0: flo
         t0 = k * Ts
         n_cmd = hold.update(float(y[0]), Ts)
 
-        def f(t, s):
+        def f(t, s, n_cmd=n_cmd):
             u, n = s
             return [(prop.hull_force_N(n, u) - c_d * u * abs(u) - extra_drag(t)) / m_u, (n_cmd - n) / Tm]
 

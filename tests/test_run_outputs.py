@@ -25,10 +25,12 @@ def runs(tmp_path_factory: pytest.TempPathFactory, experiment_script) -> dict[st
     return out
 
 
-def test_config_toml_as_scenario_reproduces_the_run_bit_for_bit(runs: dict[str, Path], tmp_path: Path, experiment_script) -> None:
+def test_config_toml_as_scenario_reproduces_the_run_bit_for_bit(runs: dict[str, Path], tmp_path: Path,
+                                                                experiment_script) -> None:
     for name, run in runs.items():
         again = tmp_path / name
-        assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(again), "--scenario", str(run / "config.toml"),
+        assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(again), "--scenario",
+                                                                               str(run / "config.toml"),
                                            "--headless"]) == 0  # seed and duration come from config.toml
         a, b = np.load(run / "arrays.npz"), np.load(again / "arrays.npz")
         for key in a.files:
@@ -71,8 +73,10 @@ def test_max_abs_delta_is_the_planes_actual_angle(tmp_path: Path) -> None:
     assert m["max_abs_delta_rad"] < 0.95 * m["max_abs_delta_cmd_rad"]  # the lag shows
 
 
-def test_the_summary_reads_as_a_table(runs: dict[str, Path], capsys: pytest.CaptureFixture, tmp_path: Path, experiment_script) -> None:
-    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(tmp_path / "p"), "--plant", "linearized", "--controller", "pid",
+def test_the_summary_reads_as_a_table(runs: dict[str, Path], capsys: pytest.CaptureFixture, tmp_path: Path,
+                                      experiment_script) -> None:
+    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(tmp_path / "p"), "--plant",
+                                                                           "linearized", "--controller", "pid",
                                        "--duration", "12", "--headless"]) == 0
     text = capsys.readouterr().out
     assert "controller pid" in text and "plant linearized" in text
@@ -87,7 +91,8 @@ def test_a_diverged_run_is_compared_on_its_own_window(tmp_path: Path, capsys: py
     scenario = tmp_path / "up.toml"
     scenario.write_text(PAPER.read_text().replace('kind = "paper"', 'kind = "mujoco"'))
     out = tmp_path / "up"
-    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(out), "--scenario", str(scenario), "--duration", "60",
+    assert experiment_script("depth_change", "depth_change_outputs").main(["--out", str(out), "--scenario",
+                                                                           str(scenario), "--duration", "60",
                                        "--headless"]) == 3
     m = json.loads((out / "metrics.json").read_text())
     n = m["metrics"]["n_samples"]
@@ -109,7 +114,8 @@ def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path, experi
     assert loaded.metrics["metrics"]["iae_depth"] > 0 and loaded.units["signal_depth_m"] == "m"
 
     out = tmp_path / "cmp"
-    assert experiment_script("compare_runs", "compare_runs_outputs").main([str(runs["mpc"]), str(runs["pid"]), "--out", str(out)]) == 0
+    assert experiment_script("compare_runs", "compare_runs_outputs").main([str(runs["mpc"]), str(runs["pid"]), "--out",
+                                                                           str(out)]) == 0
     for name in ("compare_depth.png", "compare_delta.png", "compare_pitch.png", "recording.rrd", "comparison.txt"):
         assert (out / name).stat().st_size > 0, name
     cmp = json.loads((out / "comparison.json").read_text())

@@ -105,7 +105,8 @@ def test_shipped_scenarios_load(path: Path) -> None:
     "text, key",
     [
         ("[reference]\nsteps = [[0.0, 30.0]]\n", "reference.steps"),  # a step at t = 0 would vanish
-        ("[reference]\ninitial_depth_m = 2.0\n[plant]\ninitial_depth_offset_m = -3.0\n", "plant.initial_depth_offset_m"),
+        ("[reference]\ninitial_depth_m = 2.0\n[plant]\ninitial_depth_offset_m = -3.0\n",
+         "plant.initial_depth_offset_m"),
     ],
 )
 def test_inconsistent_values_name_the_key(tmp_path: Path, text: str, key: str, scenario_file) -> None:

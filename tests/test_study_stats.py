@@ -83,7 +83,8 @@ def _rec(i: int, ctrl: str, status: str, iae: float | None, tags=("monte_carlo/0
 
 def test_tables_count_failed_and_diverged_runs_and_never_drop_them_silently() -> None:
     recs = [_rec(i, "mpc", "ok", 10.0 + i, overrides={"x": 1.0}) for i in range(8)]
-    recs += [_rec(100, "mpc", "diverged", 1e6, overrides={"x": 1.0}), _rec(101, "mpc", "failed", None, overrides={"x": 1.0})]
+    recs += [_rec(100, "mpc", "diverged", 1e6, overrides={"x": 1.0}), _rec(101, "mpc", "failed", None,
+                                                                           overrides={"x": 1.0})]
     row = summary_rows(recs)[0]
     assert (row["n_runs"], row["n_ok"], row["n_diverged"], row["n_failed"]) == (10, 8, 1, 1)
     assert row["iae_depth_mean"] == pytest.approx(np.mean([10.0 + i for i in range(8)]))  # over the n_ok runs
@@ -101,7 +102,8 @@ def test_paired_table_on_common_draws() -> None:
     recs = []
     for j, v in enumerate(base):
         o = {"x": float(j)}
-        recs.append(_rec(2 * j, "mpc", "ok", v + 20.0 + rng.normal(0, 1), tags=(f"monte_carlo/{j}",), seed=j, overrides=o))
+        recs.append(_rec(2 * j, "mpc", "ok", v + 20.0 + rng.normal(0, 1), tags=(f"monte_carlo/{j}",), seed=j,
+                         overrides=o))
         recs.append(_rec(2 * j + 1, "pid", "ok", v, tags=(f"monte_carlo/{j}",), seed=j, overrides=o))
     recs[0] = _rec(0, "mpc", "diverged", None, tags=("monte_carlo/0",), seed=0, overrides={"x": 0.0})
     row = next(r for r in paired_rows(recs) if r["metric"] == "iae_depth")

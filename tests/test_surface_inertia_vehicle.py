@@ -23,7 +23,8 @@ MANEUVERING = [n for n in NAMES if Vehicle.load(n).hydro_kind is HydroModelKind.
 
 @pytest.mark.parametrize("name", NAMES)
 def test_neutral_vehicle_follows_the_water(name: str) -> None:
-    w = wave_following(Vehicle.load(name, VehicleVariant(net_buoyancy_N=0.0)), period_s=8.0, amplitude_mps=0.3, depth_m=5.0, periods=2)
+    w = wave_following(Vehicle.load(name, VehicleVariant(net_buoyancy_N=0.0)), period_s=8.0, amplitude_mps=0.3,
+                       depth_m=5.0, periods=2)
     assert w.ratio == pytest.approx(1.0, abs=0.05)
 
 

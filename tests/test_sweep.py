@@ -251,7 +251,8 @@ def test_killed_command_line_sweep_resumes(tmp_path: Path) -> None:
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        if out.exists() and len([x for p in out.glob("results/gen-*/part-*.jsonl") for x in p.read_text().splitlines()]) >= 3:
+        lines = [x for p in out.glob("results/gen-*/part-*.jsonl") for x in p.read_text().splitlines()]
+        if out.exists() and len(lines) >= 3:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)

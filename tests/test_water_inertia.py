@@ -23,7 +23,8 @@ def test_wave_acceleration_is_the_material_derivative() -> None:
     for t0, p0 in ((0.3, np.array([1.0, -4.0, 3.0])), (5.1, np.array([40.0, 2.0, 0.5]))):
         h = 1e-3
 
-        def path(t_end: float) -> np.ndarray:  # particle position at t_end from p0 at t0
+        def path(t_end: float, p0: np.ndarray = p0, t0: float = t0, h: float = h) -> np.ndarray:
+            # particle position at t_end from p0 at t0
             p, t = p0.copy(), t0
             n = int(round((t_end - t0) / h))
             for _ in range(n):

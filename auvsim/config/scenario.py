@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from mpc.schema import INTERNAL, ConfigError, build, check_keys, fail, rule, settings
+from mpc.config import MPCConfig
+from mpc.pid import PIDConfig
 
 PlantKind = Literal["paper", "linearized", "mujoco"]
 ControllerKind = Literal["mpc", "mpc_unconstrained", "pid"]
@@ -252,15 +254,13 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") ->
 def _check_consistency(s: Scenario) -> None:
     src = s.source
     times = [t for t, _ in s.reference.steps]
-    if any(b <= a for a, b in zip(times, times[1:])):
+    if any(b <= a for a, b in zip(times, times[1:], strict=False)):
         raise fail(ScenarioError, src, "reference.steps", f"expected increasing times, got {times}")
     if any(t <= 0 for t in times):
         raise fail(ScenarioError, src, "reference.steps", f"expected times > 0 (the run starts level at "
                                                           f"reference.initial_depth_m), got {times}")
     # Controller tables are checked here too (their values when the controller is built):
     # a misspelt key must not be ignored because this run happens to fly the other controller.
-    from mpc.config import MPCConfig
-    from mpc.pid import PIDConfig
 
     for table, cls in (("overrides", MPCConfig), ("pid", PIDConfig)):
         check_keys(getattr(s.controller, table), settings(cls), src, f"controller.{table}", ScenarioError)
@@ -268,7 +268,8 @@ def _check_consistency(s: Scenario) -> None:
         raise fail(ScenarioError, src, "plant.initial_depth_offset_m",
                    f"expected a start at or below the surface, got {s.reference.initial_depth_m} + "
                    f"{s.plant.initial_depth_offset_m} m < 0 (puts the start above the surface)")
-    from auvsim.plant.vehicles import vehicle_names
+    # Local: auvsim.plant.vehicles reads vehicle files through this module (import cycle).
+    from auvsim.plant.vehicles import vehicle_names  # noqa: PLC0415
 
     if s.plant.vehicle not in vehicle_names():
         raise fail(ScenarioError, src, "plant.vehicle", f"expected a shipped vehicle ({', '.join(vehicle_names())}), "

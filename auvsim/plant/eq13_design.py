@@ -38,6 +38,7 @@ from auvsim.plant import frames
 from mpc.schema import INTERNAL, rule
 from auvsim.plant.calibration.derivatives import required_force_matrices
 from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
+from mpc.model import PAPER_A, PAPER_B
 
 __all__ = ["DefaultVehicleDerivation", "DerivationConfig", "Eq13Design", "derivation_report", "derive_default_vehicle",
            "design_for_eq13", "lamb_spheroid_added_mass", "rigid_mass_uwq"]
@@ -190,7 +191,6 @@ def derive_default_vehicle(speed_mps: float, vehicle: str = "auv", iterations: i
             ``auv`` and ``stern_plane``, and a hinged fin in its hydro.toml.
         iterations: at most this many rounds.
     """
-    from mpc.model import PAPER_A, PAPER_B
 
     folder = vehicle_dir(vehicle)
     hm = load_hydro_model(folder / "hydro.toml")

@@ -11,8 +11,9 @@ M_A ~ M_RB) together with buoyancy.  One kernel per MjData does both; it runs be
 Python) and as MuJoCo's passive callback inside ``active()`` (``mj_forward``,
 ``mjd_transitionFD``): the same physics, bit for bit, on every path.
 
-Notation (Fossen 2021, Handbook of Marine Craft Hydrodynamics and Motion Control, ch. 6).  All matrices here are in MuJoCo body axes B (x fwd, y port,
-z up) about the body origin o = centre of buoyancy; ``auvsim.plant.frames`` converts to FRD.
+Notation (Fossen 2021, Handbook of Marine Craft Hydrodynamics and Motion Control, ch. 6).  All matrices here are
+in MuJoCo body axes B (x fwd, y port, z up) about the body origin o = centre of buoyancy; ``auvsim.plant.frames``
+converts to FRD.
 
     ========  =====================================================================
     nu        body twist [v; omega] (6,), v velocity of o in B (m/s), omega in B (rad/s)
@@ -252,7 +253,7 @@ def _maneuvering_wrench_fn(mp: ManeuveringParams):
     Plain floats, operation for operation the C kernel's ``man_wrench`` (bit-identical)."""
     A = [float(x) for x in np.asarray(mp.M_A_frd, dtype=float).ravel()]
     terms = [(int(c), int(i), int(j), float(k)) for c, i, j, k in mp.terms]
-    stations = list(zip((float(x) for x in mp.stations_x_m), (float(c) for c in mp.stations_c_kg_per_m2)))
+    stations = list(zip((float(x) for x in mp.stations_x_m), (float(c) for c in mp.stations_c_kg_per_m2), strict=False))
     fins = [(f.x_m, f.y_m, f.z_m, bool(f.vertical), f.half_rho_S_kg_per_m, f.lift_slope_per_rad,
              f.stall_rad, f.induced_drag_factor, f.drag_coefficient, int(f.hinge_qpos_adr),
              f.hinge_gain, math.sin(2.0 * f.stall_rad)) for f in mp.fins]
@@ -1061,9 +1062,10 @@ class NativeStepper:
         c.man = int(mp is not None)
         if mp is not None:
             self._mA = np.ascontiguousarray(np.asarray(mp.M_A_frd, dtype=float).ravel())
-            self._tint = np.ascontiguousarray(np.array([t[:3] for t in mp.terms] or [[0, 0, 0]], dtype=np.int32).ravel())
+            self._tint = np.ascontiguousarray(np.array([t[:3] for t in mp.terms] or [[0, 0, 0]],
+                                                       dtype=np.int32).ravel())
             self._tcoef = np.ascontiguousarray(np.array([t[3] for t in mp.terms] or [0.0], dtype=float))
-            self._st = np.ascontiguousarray(np.array(list(zip(mp.stations_x_m, mp.stations_c_kg_per_m2))
+            self._st = np.ascontiguousarray(np.array(list(zip(mp.stations_x_m, mp.stations_c_kg_per_m2, strict=False))
                                                      or [[0.0, 0.0]], dtype=float).ravel())
             self._fin = np.ascontiguousarray(np.array(
                 [[f.x_m, f.y_m, f.z_m, 1.0 if f.vertical else 0.0, f.half_rho_S_kg_per_m,

@@ -124,18 +124,19 @@ class HullSections:
     @property
     def volume_m3(self) -> float:
         """Volume of the sectioned hull, m^3."""
-        return float(sum(math.pi * r * r * L for r, L in zip(self.radius_m, self.length_m)))
+        return float(sum(math.pi * r * r * L for r, L in zip(self.radius_m, self.length_m, strict=False)))
 
     @property
     def centroid_x_m(self) -> float:
         """Station of the sectioned hull's centroid along body x, m."""
-        return float(sum(math.pi * r * r * L * x for x, r, L in zip(self.x_m, self.radius_m, self.length_m))
+        return float(sum(math.pi * r * r * L * x
+                         for x, r, L in zip(self.x_m, self.radius_m, self.length_m, strict=False))
                      / self.volume_m3)
 
     @property
     def x_absmax_m(self) -> float:
         """Largest |station| +- half a section length: bounds the hull's axial extent."""
-        return max(abs(x) + 0.5 * L for x, L in zip(self.x_m, self.length_m))
+        return max(abs(x) + 0.5 * L for x, L in zip(self.x_m, self.length_m, strict=False))
 
     @property
     def r_max_m(self) -> float:
@@ -177,7 +178,7 @@ def surface_wrench(sec: HullSections, R_WB: Sequence[float], z_o_m: float, buoya
     s = math.sqrt(max(0.0, 1.0 - R20 * R20))
     inv_v = 1.0 / sec.volume_m3
     vs = sa = sx = sn = 0.0
-    for x, r, L in zip(sec.x_m, sec.radius_m, sec.length_m):
+    for x, r, L in zip(sec.x_m, sec.radius_m, sec.length_m, strict=False):
         cz = z_o_m + R20 * x
         if s < 1e-9:
             a = math.pi * r * r if cz < 0.0 else 0.0

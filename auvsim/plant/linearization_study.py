@@ -32,6 +32,7 @@ from auvsim.plant.linearize import (
 from auvsim.plant.calibration.geometry import geometry_from_model
 from auvsim.plant.vehicle import Vehicle, VehicleDiverged, VehicleVariant
 from auvsim.plant.vehicles import HydroModelKind
+from mpc.model import PAPER_A, PAPER_B
 
 __all__ = ["ComparisonConfig", "LinearizationComparison", "compare_with_eq13", "load_vehicle",
            "matrices_record", "provenance_record", "step_responses", "transition_check"]
@@ -164,7 +165,6 @@ def transition_check(scene: Path, speed: float, depth: float, lin_c: VehicleLine
 
 def compare_with_eq13(vehicle: Vehicle, cfg: ComparisonConfig) -> LinearizationComparison:
     """Linearise ``vehicle`` at ``cfg``'s operating point and compare it with eq. 13."""
-    from mpc.model import PAPER_A, PAPER_B
 
     speed, depth = cfg.speed_mps, cfg.depth_m
     scene = vehicle.scene_path

@@ -51,6 +51,8 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import linalg  # noqa: E402
+from scipy import signal
+from mpc.model import LinearModel
 
 __all__ = [
     "continuous_from_discrete",
@@ -254,7 +256,6 @@ class VehicleLinearization:
 
     def linear_model(self, outputs: Sequence[str] = ("z", "theta")):
         """The model as an :class:`mpc.model.LinearModel` (continuous)."""
-        from mpc.model import LinearModel
 
         outputs = tuple(outputs)
         C = np.zeros((len(outputs), 4))
@@ -611,7 +612,6 @@ def summarize(A: np.ndarray, B: np.ndarray) -> ModelSummary:
     Args:
         A: (4, 4) state matrix for [theta, w, q, z], 1/s; B: (4,) or (4, 1) for delta.
     """
-    from scipy import signal
 
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(4, 1)

@@ -231,7 +231,7 @@ def _myring(tab: dict, src: Path, n_strips: int, coefs: dict) -> HullProfile:
             "nose_exponent", "tail_angle", "diameter", "nose_x")
     units = ("m", "m", "m", "m", "m", "1", "rad", "m", "m")
     v = {}
-    for k, u in zip(keys, units):
+    for k, u in zip(keys, units, strict=False):
         c = _coef(tab, k, src, "hull", u)
         coefs[c.name] = c
         v[k] = c.value

@@ -40,7 +40,7 @@ def _segments(t: np.ndarray, r: np.ndarray) -> list[tuple[int, int, float, float
     """(start, end, r_old, r_new) index ranges of each reference step change."""
     change = np.flatnonzero(np.abs(np.diff(r)) > 1e-12) + 1
     bounds = list(change) + [len(r)]
-    return [(int(i0), int(i1), float(r[i0 - 1]), float(r[i0])) for i0, i1 in zip(bounds[:-1], bounds[1:])]
+    return [(int(i0), int(i1), float(r[i0 - 1]), float(r[i0])) for i0, i1 in zip(bounds[:-1], bounds[1:], strict=False)]
 
 
 def step_response_metrics(t: np.ndarray, z: np.ndarray, r: np.ndarray) -> list[dict[str, Any]]:
@@ -99,8 +99,8 @@ def model_replay_errors(result: RunResult, horizons: tuple[int, ...] | None = No
     """RMS error of the controller's MODEL replayed with the inputs actually applied.
 
     From the estimate ``[x_est[k], d_est[k]]``, the controller's discrete prediction model
-    (augmented with its integrating disturbance states, which stay constant) is driven by the applied ``u[k..k+j-1]`` and the measured
-    disturbance; its j-step output is compared with the true output at k+j. Unlike
+    (augmented with its integrating disturbance states, which stay constant) is driven by the applied
+    ``u[k..k+j-1]`` and the measured disturbance; its j-step output is compared with the true output at k+j. Unlike
     :func:`prediction_errors`, this does not count plan changes (a new reference, a
     re-optimised move) as error: on the controller's own plant it is zero up to estimation
     error, so on another plant it measures model mismatch.
@@ -143,7 +143,7 @@ def run_metrics(result: RunResult, bounds: Bounds | None = None) -> dict[str, An
     t, z, r = s["t"], s["depth_m"], s["reference_depth_m"]
     e = z - r
     steps = step_response_metrics(t, z, r)
-    for st, (i0, i1, _, _) in zip(steps, _segments(t, r)):
+    for st, (i0, i1, _, _) in zip(steps, _segments(t, r), strict=False):
         # per manoeuvre: what it took to fly each step
         st["max_abs_delta_rad"] = float(np.max(np.abs(s["delta_rad"][i0:i1])))  # the plane's actual angle
         st["max_abs_theta_rad"] = float(np.max(np.abs(s["pitch_rad"][i0:i1])))
@@ -167,7 +167,7 @@ def run_metrics(result: RunResult, bounds: Bounds | None = None) -> dict[str, An
         violations["theta"] = int(np.sum(np.abs(s["pitch_rad"]) > bounds.theta_rad))
 
     codes, counts = np.unique(s["qp_status"][~np.isnan(s["qp_status"])].astype(int), return_counts=True)
-    status_counts = {result.status_names.get(int(c), str(int(c))): int(k) for c, k in zip(codes, counts)}
+    status_counts = {result.status_names.get(int(c), str(int(c))): int(k) for c, k in zip(codes, counts, strict=False)}
     solve_ms = s["solve_time_s"] * 1e3
     last = steps[-1] if steps else None
     tail = slice(max(0, n - max(1, int(round(0.1 * n)))), n)  # last 10 % of the run

@@ -47,7 +47,7 @@ def fit_figure(cal, alternative, default_feats, target, path: Path) -> None:
     for k, (lab, f) in enumerate(series):
         ratio = np.asarray(f) / target
         bars = ax.bar(x + (k - 1) * wdt, np.log10(np.abs(ratio)), wdt, label=lab)
-        for bar, r in zip(bars, ratio):
+        for bar, r in zip(bars, ratio, strict=False):
             if r < 0:
                 bar.set_hatch("//")
                 bar.set_edgecolor("k")
@@ -120,7 +120,8 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("")
     L.append(f"Design: L = {d.length_m:.3f} m, D = {d.diameter_m:.3f} m, mass {1025 * d.volume_m3():.1f} kg, "
              f"BG = {d.bg_m * 1000:.1f} mm, plane halves {2 * d.plane_semichord_m:.3f} m chord x "
-             f"{d.plane_semispan_m:.3f} m semi-span (total area {2 * np.pi * d.plane_semichord_m * d.plane_semispan_m:.4f} m^2) "
+             f"{d.plane_semispan_m:.3f} m semi-span "
+             f"(total area {2 * np.pi * d.plane_semichord_m * d.plane_semispan_m:.4f} m^2) "
              f"at x = {d.hinge_x_m:.3f} m; thruster range 0-{round(sizing['thrust_max_N'], -1):g} N, "
              f"servo x{sizing['servo_scale']:.3g} (kp, kv, armature).")
     L.append("")
@@ -149,12 +150,16 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("")
     L.append("Frequency response of the fit against eq. 13 (ln of the gain ratio / phase difference in deg) at "
              "0.2, 0.5, 1, 2, 5 rad/s: theta/delta " +
-             ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[0].real, cal.io_log_ratio[0].imag)) +
-             "; z/delta " + ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag)) + ".")
+             ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[0].real,
+                                                                        cal.io_log_ratio[0].imag, strict=False)) +
+             "; z/delta " + ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}"
+                                      for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag, strict=False))
+             + ".")
     L.append("")
     L.append("## Other weightings")
     L.append("")
-    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio | theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
+    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio "
+             "| theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
     L.append("|---|---|---|---|---|---|---|")
     for name, c in {**alternatives, "default (this calibration)": cal}.items():
         L.append(f"| {name} | {c.design.length_m:.3g} | {c.design.diameter_m:.3g} | "
@@ -211,7 +216,8 @@ def calibration_report(s: CalibrationStudy) -> str:
             L.append(row(f"pitch {r['pitch_deg']:+g} deg", r))
         for r in off["buoyancy"]:
             if "error" in r:
-                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W | no trim: {r['error']} | | | | | |")
+                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W "
+                         f"| no trim: {r['error']} | | | | | |")
             else:
                 L.append(row(f"net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W", r))
         L.append("")

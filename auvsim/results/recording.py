@@ -531,10 +531,12 @@ class Recorder:
             return
         if live.kind == "connect":
             url = live.url or "rerun+http://127.0.0.1:9876/proxy"
-            u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1).replace("rerun://", "http://", 1))
+            u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1)
+                         .replace("rerun://", "http://", 1))
             host, port = u.hostname or "127.0.0.1", u.port or 9876
             if not _reachable(host, port):
-                self._warn(f"--connect: no Rerun server answers at {url}; the run is recorded to {self.path.name} in the run folder only")
+                self._warn(f"--connect: no Rerun server answers at {url}; "
+                           f"the run is recorded to {self.path.name} in the run folder only")
                 return
             stream.connect_grpc(url, default_blueprint=self._bp)
             self.url, self.live = url, stream
@@ -543,7 +545,8 @@ class Recorder:
         if live.kind == "spawn" and sys.platform.startswith("linux") and not (
                 os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             self._warn(f"no display (DISPLAY and WAYLAND_DISPLAY unset): no Rerun viewer is spawned; the run is "
-                       f"recorded to {self.path.name} in the run folder (use --headless to silence this, --serve for the web viewer)")
+                       f"recorded to {self.path.name} in the run folder "
+                       f"(use --headless to silence this, --serve for the web viewer)")
             return
         grpc = free_port()
         args = ["--bind", "127.0.0.1", "--port", str(grpc)]
@@ -564,7 +567,8 @@ class Recorder:
                 [rerun_executable(), *args], stdout=subprocess.DEVNULL, stderr=log, env=env,
                 preexec_fn=_die_with_parent if live.kind == "serve" else None)
         except OSError as exc:
-            self._warn(f"the Rerun viewer could not start ({exc.strerror}); the run is recorded to {self.path.name} in the run folder only")
+            self._warn(f"the Rerun viewer could not start ({exc.strerror}); "
+                       f"the run is recorded to {self.path.name} in the run folder only")
             return
         ready = self._wait_listening([grpc] + ([web] if web else []), timeout_s=15.0)
         if ready:  # a viewer listens before it opens its window, and may fail then
@@ -579,7 +583,8 @@ class Recorder:
             if "Address already in use" in text or "address in use" in text.lower():
                 reason = f"port {grpc if web is None else f'{grpc} or {web}'} on 127.0.0.1 is busy"
             self._stop_process()
-            self._warn(f"the Rerun {what} could not start ({reason}); the run is recorded to {self.path.name} in the run folder only")
+            self._warn(f"the Rerun {what} could not start ({reason}); "
+                       f"the run is recorded to {self.path.name} in the run folder only")
             return
         self.url = f"rerun+http://127.0.0.1:{grpc}/proxy"
         if web is not None:
@@ -739,7 +744,8 @@ class Recorder:
         self._log("track_view", rr.Transform3D(scale=[1.0, 1.0, float(self.track_exaggeration)]), static=True)
         self._log("track_view", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
 
-    def log_static(self, drawing: VehicleDrawing | None, bounds: Bounds, prefix: str = "", index: int | None = None) -> None:
+    def log_static(self, drawing: VehicleDrawing | None, bounds: Bounds, prefix: str = "",
+                   index: int | None = None) -> None:
         """Vehicle shapes and series styles of one run (comparison runs lighter and thinner)."""
         index = self._index.get(prefix, 0) if index is None else index
         if prefix not in self._index:
@@ -770,7 +776,8 @@ class Recorder:
                     start = center - half_len * axis
                     self._log(path, rr.Capsules3D(lengths=[2 * half_len], radii=[radius], translations=[start],
                                                   quaternions=[_quat_z_to(axis)], colors=[color]), static=True)
-            self._log(f"{prefix}world/vehicle/body/stern_plane", rr.Transform3D(translation=drawing.hinge_m), static=True)
+            self._log(f"{prefix}world/vehicle/body/stern_plane", rr.Transform3D(translation=drawing.hinge_m),
+                      static=True)
         suffix = f" ({label})" if len(self.prefixes) > 1 else ""
         main_width, comp_width = 2.5, 1.2
         for path, (name, color) in SERIES.items():
@@ -865,7 +872,8 @@ class Recorder:
             axis = np.asarray(drawing.hinge_axis, dtype=float)
             half = 0.5 * s["delta_rad"]
             qp = np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])  # xyzw
-            self._cols(f"{prefix}world/vehicle/body/stern_plane/deflection", times, rr.Transform3D.columns(quaternion=qp))
+            self._cols(f"{prefix}world/vehicle/body/stern_plane/deflection", times,
+                       rr.Transform3D.columns(quaternion=qp))
         ref_center = np.column_stack([pos[:, 0], pos[:, 1], s["reference_depth_m"]])
         self._cols(f"{prefix}world/reference", times,
                    rr.Boxes3D.columns(centers=ref_center, half_sizes=np.tile([15.0, 15.0, 0.01], (n, 1)),
@@ -893,7 +901,8 @@ class Recorder:
         pos = result.position_ned_m[np.all(np.isfinite(result.position_ned_m), axis=1)]
         self._log(f"{prefix}world/track", rr.LineStrips3D([pos], colors=[color], labels=[label]), static=True)
         root = f"track_view/{prefix.rstrip('/') or 'main'}"
-        self._log(f"{root}/path", rr.LineStrips3D([pos], colors=[color], labels=[f"{label} (depth x{self.track_exaggeration})"],
+        self._log(f"{root}/path", rr.LineStrips3D([pos], colors=[color],
+                                                  labels=[f"{label} (depth x{self.track_exaggeration})"],
                                                    radii=[rr.components.Radius.ui_points(2.0 if index == 0 else 1.2)]),
                   static=True)
         if index == 0:

@@ -137,7 +137,8 @@ def summary_table(columns: Mapping[str, Mapping[str, Any]], bounds: Bounds, wind
         cells = [(_cell(m.get(key), fmt) if key else fn(m)) for m in columns.values()]
         for other in names[1:]:
             a, b = columns[names[0]].get(key) if key else None, columns[other].get(key) if key else None
-            cells.append(format(a - b, "+" + fmt) if diff and isinstance(a, (int, float)) and isinstance(b, (int, float))
+            numbers = isinstance(a, (int, float)) and isinstance(b, (int, float))
+            cells.append(format(a - b, "+" + fmt) if diff and numbers
                          and math.isfinite(a) and math.isfinite(b) else "")
         rows.append((label, cells))
 
@@ -163,10 +164,10 @@ def summary_table(columns: Mapping[str, Mapping[str, Any]], bounds: Bounds, wind
     width = max(len(r[0]) for r in rows) + 2
     colw = [max([len(h) + 2] + [len(cells[i]) + 2 for _, cells in rows]) for i, h in enumerate(header)]
     rows_out = []
-    head = ["".ljust(width)] + [n.rjust(w) for n, w in zip(header, colw)]
+    head = ["".ljust(width)] + [n.rjust(w) for n, w in zip(header, colw, strict=False)]
     rows_out.append("".join(head))
     for label, cells in rows:
-        rows_out.append(label.ljust(width) + "".join(c.rjust(w) for c, w in zip(cells, colw)))
+        rows_out.append(label.ljust(width) + "".join(c.rjust(w) for c, w in zip(cells, colw, strict=False)))
     if window_s is not None:
         rows_out.append(f"(all columns on the same window: 0 to {window_s:.1f} s)")
     if model_error:
@@ -181,7 +182,8 @@ def _count_pct(count: Any, n: Any) -> str:
     return f"{int(count)} ({100.0 * count / n:.1f} %)"
 
 
-def config_record(scenario: Scenario, controllers: Mapping[str, MPCConfig | Any], extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def config_record(scenario: Scenario, controllers: Mapping[str, MPCConfig | Any],
+                  extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The resolved configuration of a run: scenario and every controller's settings."""
     rec: dict[str, Any] = {"scenario": scenario.to_dict()}
     rec["controllers"] = {

@@ -26,6 +26,10 @@ from auvsim.plant.plants import LinearPlant, Plant
 from auvsim.results.metrics import Bounds
 from mpc import MPCConfig, load_controller_configs, paper_model
 from mpc.schema import whole_multiple
+from mpc import MPC, AnalyticMPC
+from auvsim.plant.trim import TrimError
+from auvsim.config.scenario import load_scenario, read_toml, scenario_from_mapping
+from mpc.pid import CascadedPID
 
 
 def resolve_config_path(scenario: Scenario, name: str) -> Path:
@@ -83,7 +87,6 @@ def physical_bounds(scenario: Scenario, output_names: Sequence[str]) -> Bounds:
 
 def build_controller(scenario: Scenario, kind: str | None = None, variant: str | None = None) -> Any:
     """The controller of ``scenario`` (``kind`` / ``variant`` override the scenario's)."""
-    from mpc import MPC, AnalyticMPC
 
     kind = kind or scenario.controller.kind
     model = paper_model(outputs=("z", "theta"), measured_disturbance=scenario.disturbance.measured)
@@ -92,12 +95,12 @@ def build_controller(scenario: Scenario, kind: str | None = None, variant: str |
     if kind == "mpc_unconstrained":
         return AnalyticMPC(model, controller_config(scenario, "unconstrained"))
     if kind == "pid":
-        from mpc.pid import CascadedPID
 
         # The PID samples at the MPC's Ts unless its table says otherwise.
         table = {"Ts": controller_config(scenario).Ts, **dict(scenario.controller.pid)}
         return CascadedPID.from_mapping(table, model=model, source=f"{scenario.source} [controller.pid]")
-    raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} is not one of {', '.join(CONTROLLER_KINDS)}")
+    raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} "
+                        f"is not one of {', '.join(CONTROLLER_KINDS)}")
 
 
 def paper_plant() -> LinearPlant:
@@ -112,7 +115,6 @@ def build_plant(scenario: Scenario, kind: str | None = None, physics_dt_s: float
     kind = kind or scenario.plant.kind
     if kind == "paper":
         return paper_plant()
-    from auvsim.plant.trim import TrimError
 
     try:
         if kind == "linearized":
@@ -133,7 +135,8 @@ def build_plant(scenario: Scenario, kind: str | None = None, physics_dt_s: float
                          if getattr(p, k) is not None)
         raise ScenarioError(
             f"{scenario.source}: the vehicle cannot fly level with keys {keys} at depth "
-            f"{scenario.reference.initial_depth_m + p.initial_depth_offset_m} m: {' '.join(str(exc).split())}") from None
+            f"{scenario.reference.initial_depth_m + p.initial_depth_offset_m} m: "
+            f"{' '.join(str(exc).split())}") from None
     raise ScenarioError(f"{scenario.source}: key 'plant.kind' = {kind!r} is not one of {', '.join(PLANT_KINDS)}")
 
 
@@ -150,7 +153,6 @@ def load_run_scenario(path: Path | str) -> tuple[Scenario, int | None]:
     From a ``config.toml`` the recorded controller settings are applied as overrides, so
     the run is re-flown with the tuning it had, whatever ``controller.toml`` says now.
     """
-    from auvsim.config.scenario import load_scenario, read_toml, scenario_from_mapping
 
     data = read_toml(path, ScenarioError, "scenario")
     if "scenario" not in data or "controllers" not in data:

@@ -7,6 +7,7 @@ from typing import Any
 from auvsim.config.scenario import Scenario
 from auvsim.plant.plants import Plant
 from auvsim.sim.closed_loop import RunResult
+from auvsim.cli import Interrupted
 
 
 def fly(scenario: Scenario, plant: Plant, controller: Any, seed: int, recorder: Any = None, prefix: str = "",
@@ -19,7 +20,6 @@ def fly(scenario: Scenario, plant: Plant, controller: Any, seed: int, recorder: 
     everything recorded so far is sent first. An exception raised while streaming (a
     stop, a full disk) or a second Ctrl-C carries the samples so far as its ``result``.
     """
-    from auvsim.cli import Interrupted
     from auvsim.sim.closed_loop import run_closed_loop
 
     sent = [0]

@@ -57,6 +57,13 @@ from auvsim.results.run_folder import jsonable
 from auvsim.study.plan import RunSpec
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.version import ResultsVersion, VersionMismatch, check_worker_version
+from auvsim.sim.factories import build_controller, build_plant, physical_bounds
+from auvsim.results.metrics import run_metrics
+import ctypes
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, wait
+from concurrent.futures.process import BrokenProcessPool
 
 
 @dataclass(frozen=True)
@@ -151,8 +158,6 @@ def _version_dict(ctx: RunContext) -> dict[str, Any]:
 def execute_run(spec: RunSpec, ctx: RunContext, attempts: int = 1) -> RunRecord:
     """Fly one run and return its record (never raises for a bad run)."""
     from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, build_plant, physical_bounds
-    from auvsim.results.metrics import run_metrics
 
     if spec.id in ctx.crash_ids:  # test hook: a segfault in this run
         os.kill(os.getpid(), signal.SIGSEGV)
@@ -243,7 +248,6 @@ class SerialExecutor:
 def _set_parent_death_signal() -> None:
     """Linux: the kernel sends SIGKILL to this process when its parent dies."""
     try:
-        import ctypes
 
         libc = ctypes.CDLL(None, use_errno=True)
         PR_SET_PDEATHSIG = 1
@@ -289,8 +293,6 @@ class PoolExecutor:
         self._pool: Any = None
 
     def _new_pool(self, n: int) -> Any:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
 
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         mpctx = mp.get_context(method)
@@ -301,8 +303,6 @@ class PoolExecutor:
         return self._pool
 
     def run(self, specs: Sequence[RunSpec], ctx: RunContext) -> Iterator[RunRecord]:
-        from concurrent.futures import FIRST_COMPLETED, wait
-        from concurrent.futures.process import BrokenProcessPool
 
         queue = _batches(specs, self.batch)
         queue.reverse()  # pop() from the end keeps plan order
@@ -313,7 +313,9 @@ class PoolExecutor:
             pending: dict[Any, list[RunSpec]] = {}
             broken = False
             try:
-                def submit_next() -> None:
+                # Bound as defaults: the closure belongs to this pass of the loop (B023).
+                def submit_next(isolate: bool = isolate, pending: dict[Any, list[RunSpec]] = pending,
+                                ex: Any = ex) -> None:
                     if isolate:
                         if suspects:
                             b = [suspects.pop(0)]
@@ -431,7 +433,8 @@ class DaskExecutor:
                     continue
                 done = list(done)
                 ok = [f for f in done if f.status == "finished"]
-                fetched = dict(zip(ok, self.client.gather(ok, errors="skip"))) if ok else {}  # one round trip
+                fetched = dict(zip(ok, self.client.gather(ok, errors="skip"),
+                                   strict=False)) if ok else {}  # one round trip
                 for f in done:
                     b, attempt = futs.pop(f)
                     try:

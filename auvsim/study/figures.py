@@ -28,6 +28,11 @@ import numpy as np
 from auvsim.study.plan import METRIC_UNITS, RunSpec, Study
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.tables import scalar_metrics, write_csv
+from auvsim.results.run_folder import config_text
+from auvsim.sim.factories import build_controller, build_plant
+from auvsim.results.metrics import run_metrics
+from auvsim.results.recording import write_runs
+from auvsim.sim.factories import physical_bounds
 
 
 def heatmap_grids(study: Study, records: Sequence[RunRecord], metric: str, plant: str
@@ -103,7 +108,7 @@ def write_heatmaps(study: Study, records: Sequence[RunRecord], out: Path) -> lis
             fig, axes = plt.subplots(1, len(ctrls), figsize=(4.4 * len(ctrls) + 1.4, 4.0), squeeze=False,
                                      constrained_layout=True)
             im = None
-            for ax, c in zip(axes[0], ctrls):
+            for ax, c in zip(axes[0], ctrls, strict=False):
                 g = grids[c]
                 im = ax.imshow(g["mean"], origin="lower", aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
                 ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
@@ -185,11 +190,6 @@ def write_recording(study: Study, specs: Sequence[RunSpec], records: Mapping[str
                     out: Path) -> Path | None:
     """Re-fly the chosen runs and overlay them in ``recording.rrd``; index in recording_index.csv."""
     from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.results.run_folder import config_text
-    from auvsim.sim.factories import build_controller, build_plant
-    from auvsim.results.metrics import run_metrics
-    from auvsim.results.recording import write_runs
-    from auvsim.sim.factories import physical_bounds
 
     idx = choose_recorded(study, specs, records)
     if not idx:

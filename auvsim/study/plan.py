@@ -118,6 +118,11 @@ import numpy as np
 
 from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS, Scenario, ScenarioError, scenario_from_mapping
 from mpc.schema import ConfigError, Rule, check_integer, check_keys, check_number, check_table, fail, whole_multiple
+from auvsim.study.version import models_digest
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.sim.factories import build_controller, resolve_config_path
+from scipy.stats import qmc
+from scipy.stats import norm, truncnorm
 
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "choice")
 SAMPLING_METHODS: tuple[str, ...] = ("random", "lhs", "sobol", "saltelli")
@@ -201,7 +206,6 @@ class Distribution:
         if self.kind == "uniform":
             return [float(v) for v in self.low + u * (self.high - self.low)]
         if self.kind == "normal":
-            from scipy.stats import norm, truncnorm
 
             if self.low is None and self.high is None:
                 v = norm.ppf(u, loc=self.mean, scale=self.std)
@@ -392,7 +396,8 @@ def _canonical_value(scenario: Scenario, key: str) -> Any:
     return node
 
 
-def _apply(base: Scenario, overrides: Mapping[str, Any], source: str, key: str) -> tuple[Scenario, tuple[Override, ...]]:
+def _apply(base: Scenario, overrides: Mapping[str, Any], source: str,
+           key: str) -> tuple[Scenario, tuple[Override, ...]]:
     """Validate ``overrides`` on ``base``; return the scenario and the canonical overrides."""
     try:
         scenario = base.with_values(dict(overrides))
@@ -464,7 +469,8 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     if not isinstance(description, str):
         raise _err(source, "description", f"expected a string, got {description!r}")
     if "base_scenario" not in data:
-        raise _err(source, "base_scenario", "expected the scenario file every run starts from, got none (the key is required)")
+        raise _err(source, "base_scenario",
+                   "expected the scenario file every run starts from, got none (the key is required)")
     if not isinstance(data["base_scenario"], str):
         raise _err(source, "base_scenario", f"expected a path string, got {data['base_scenario']!r}")
     base_dir = base_dir or Path.cwd()
@@ -570,7 +576,8 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
             _check_keys(spec, ("distribution", "low", "high"), source, pk)
             for need in ("low", "high"):
                 if need not in spec:
-                    raise _err(source, f"{pk}.{need}", "expected a number (required for a uniform distribution), got none")
+                    raise _err(source, f"{pk}.{need}",
+                               "expected a number (required for a uniform distribution), got none")
             lo, hi = _number(spec["low"], source, f"{pk}.low"), _number(spec["high"], source, f"{pk}.high")
             if not hi > lo:
                 raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
@@ -580,7 +587,8 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
             _check_keys(spec, ("distribution", "mean", "std", "low", "high"), source, pk)
             for need in ("mean", "std"):
                 if need not in spec:
-                    raise _err(source, f"{pk}.{need}", "expected a number (required for a normal distribution), got none")
+                    raise _err(source, f"{pk}.{need}",
+                               "expected a number (required for a normal distribution), got none")
             mean = _number(spec["mean"], source, f"{pk}.mean")
             std = _number(spec["std"], source, f"{pk}.std", 0.0, lo_open=True)
             lo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
@@ -639,7 +647,8 @@ def _attribution(value: Any, base: Scenario, study_plants: tuple[str, ...], sour
         so = _flatten_dotted(_table(so, source, sk), source, sk)
         _no_kind_keys(so, source, sk)
         if not so:
-            raise _err(source, sk, "expected at least one override (a source switches something on), got an empty table")
+            raise _err(source, sk,
+                       "expected at least one override (a source switches something on), got an empty table")
         for k in so:
             if k in owner:
                 raise _err(source, f"{sk}.{k}", f"is also set by source {owner[k]!r}: sources must not "
@@ -670,7 +679,8 @@ def _ladder(value: Any, base: Scenario, source: str) -> LadderSpec:
     plants = _kinds(tab.get("plants", list(PLANT_KINDS)), PLANT_KINDS, source, "ladder.plants")
     cases_tab = _table(tab.get("cases", {"nominal": {}}), source, "ladder.cases")
     if not cases_tab:
-        raise _err(source, "ladder.cases", "expected at least one case (omit the table for one nominal case), got an empty table")
+        raise _err(source, "ladder.cases",
+                   "expected at least one case (omit the table for one nominal case), got an empty table")
     cases = []
     for cname, co in cases_tab.items():
         ck = f"ladder.cases.{cname}"
@@ -694,7 +704,8 @@ def _output(value: Any, grid: list[tuple[str, tuple[Any, ...]]], source: str) ->
             raise _err(source, "output.heatmap_axes", f"expected two different grid keys, got {ax!r}")
         for i, a in enumerate(ax):
             if a not in grid_keys:
-                raise _err(source, f"output.heatmap_axes[{i}]", f"expected a grid key ({', '.join(grid_keys)}), got {a!r}")
+                raise _err(source, f"output.heatmap_axes[{i}]",
+                           f"expected a grid key ({', '.join(grid_keys)}), got {a!r}")
         axes = (ax[0], ax[1])
     elif len(grid_keys) >= 2:
         axes = (grid_keys[0], grid_keys[1])
@@ -715,13 +726,11 @@ def _base_digest(base: Scenario) -> str:
     """Digest of the resolved base scenario, the controller tuning file it names and the
     vehicle's MJCF: editing any of them changes every run id, so a resumed sweep never
     mixes runs of two different vehicles or tunings."""
-    from auvsim.study.version import models_digest
 
     h = hashlib.sha256()
     h.update(json.dumps(base.to_dict(), sort_keys=True).encode())
     h.update(models_digest().encode())
     try:
-        from auvsim.sim.factories import resolve_config_path
 
         h.update(resolve_config_path(base, base.controller.config).read_bytes())
     except (ScenarioError, OSError):
@@ -744,7 +753,6 @@ def _coupled(key: str) -> bool:
 @lru_cache(maxsize=1)
 def default_physics_dt_s() -> float:
     """The MJCF's physics step, s (models/scene.xml), used when ``run.physics_dt_s`` is unset."""
-    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     return float(Vehicle(VehicleVariant()).dt)
 
@@ -755,7 +763,7 @@ def _override_sets(study: Study) -> Iterator[tuple[str, dict[str, Any], tuple[st
     if study.grid:
         ckeys = [(k, v) for k, v in study.grid if _coupled(k)]
         for combo in itertools.product(*(v for _, v in ckeys)):
-            o = dict(zip((k for k, _ in ckeys), combo))
+            o = dict(zip((k for k, _ in ckeys), combo, strict=False))
             plants = (o["plant.kind"],) if "plant.kind" in o else study.plants
             ctrls = (o["controller.kind"],) if "controller.kind" in o else study.controllers
             where = "grid" + (f" combination {json.dumps(o, sort_keys=True)}" if o else "")
@@ -792,7 +800,6 @@ def check_plan(study: Study) -> tuple[Path, ...]:
     duration is a whole number of the controller's samples Ts; on a MuJoCo plant the physics
     step divides Ts. Raises :class:`StudyError` naming the section and the key.
     """
-    from auvsim.sim.factories import build_controller, resolve_config_path
 
     src = study.source
     built: dict[str, float] = {}
@@ -853,7 +860,6 @@ def unit_points(mc: MonteCarloSpec) -> np.ndarray:
 
     ``saltelli``: rows ``[A; B; AB_1; ...; AB_d]``, each block N rows.
     """
-    from scipy.stats import qmc
 
     d, n = len(mc.parameters), mc.samples
     if mc.method == "random":
@@ -935,7 +941,8 @@ def plan_size(study: Study) -> int:
               * len(a.seeds or study.seeds))
     if study.ladder is not None:
         lad = study.ladder
-        n += len(lad.cases) * len(lad.plants) * len(lad.controllers or study.controllers) * len(lad.seeds or study.seeds)
+        n += (len(lad.cases) * len(lad.plants) * len(lad.controllers or study.controllers)
+              * len(lad.seeds or study.seeds))
     if not (study.grid or study.monte_carlo or a or study.ladder):
         n += len(study.plants) * len(study.controllers) * len(study.seeds)
     return n
@@ -1003,7 +1010,7 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
     if study.monte_carlo is not None:
         mc = study.monte_carlo
         roles = saltelli_roles(mc)
-        for i, (draw, (block, row)) in enumerate(zip(monte_carlo_draws(mc), roles)):
+        for i, (draw, (block, row)) in enumerate(zip(monte_carlo_draws(mc), roles, strict=False)):
             canon = tuple(sorted(draw.items()))
             # an AB_i row keeps its A row's noise (the noise is not one of the swapped columns)
             seed_draw = row if block.startswith("AB") else i

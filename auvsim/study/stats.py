@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import wilcoxon
 
 LEVEL = 0.95
 N_BOOT = 2000
@@ -88,7 +89,6 @@ def paired(a: Sequence[float], b: Sequence[float]) -> Paired:
     n = int(d.size)
     p = math.nan
     if np.count_nonzero(d) >= 2:
-        from scipy.stats import wilcoxon
 
         p = float(wilcoxon(d, zero_method="wilcox").pvalue)
     return Paired(n=n, n_excluded=int(a_.size - n), mean=float(d.mean()) if n else math.nan,

@@ -46,6 +46,16 @@ from auvsim.study.tables import (ATTRIBUTION_COLUMNS, attribution_markdown, attr
                                  ladder_markdown, ladder_rows, monte_carlo_rows, paired_rows, run_rows, sobol_rows,
                                  summary_rows, write_csv)
 from auvsim.study.version import current_version
+from auvsim.sim.factories import controller_config
+from mpc.pid import PIDConfig
+from auvsim.results.run_folder import start_run_folder
+from auvsim.results.provenance import write_provenance
+from dataclasses import replace
+from auvsim.study.figures import write_heatmaps, write_recording
+from auvsim.study.execute import execute_run
+from collections import Counter
+from auvsim.study.plan import plan_size
+from tqdm import tqdm
 
 
 class SweepError(RuntimeError):
@@ -84,13 +94,12 @@ def plan_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
 
 
 def _sweep_config(study: Study, n_runs: int) -> dict[str, Any]:
-    from auvsim.sim.factories import controller_config
-    from mpc.pid import PIDConfig
 
     controllers: dict[str, Any] = {}
     for kind in study.all_controllers:
         if kind == "pid":
-            controllers[kind] = PIDConfig.from_mapping(study.base.controller.pid, source="[controller.pid]").to_mapping()
+            controllers[kind] = PIDConfig.from_mapping(study.base.controller.pid,
+                                                       source="[controller.pid]").to_mapping()
         else:
             variant = "unconstrained" if kind == "mpc_unconstrained" else None
             controllers[kind] = controller_config(study.base, variant).to_mapping()
@@ -216,7 +225,6 @@ def run_sweep(
         _write_provenance(study, out, specs, argv)
         ctx = RunContext(base=study.base, trace_dt_s=study.output.trace_dt_s, cache=cache, version=version,
                          crash_ids=frozenset(crash_ids))
-        from tqdm import tqdm
 
         n_run = n_failed = n_div = 0
         bar = tqdm(total=len(todo), desc=study.name, unit="run", file=sys.stderr, disable=not progress,
@@ -250,8 +258,6 @@ def run_sweep(
 
 
 def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: list[str] | None) -> None:
-    from auvsim.results.run_folder import start_run_folder
-    from auvsim.results.provenance import write_provenance
 
     config = _sweep_config(study, len(specs))
     seed = study.monte_carlo.seed if study.monte_carlo is not None else study.seeds[0]
@@ -270,7 +276,6 @@ def load_records(out_dir: Path | str, specs: Sequence[RunSpec] | None = None, wr
                  generation: str | None = None) -> list[RunRecord]:
     """The records of a sweep folder's generation (default: current), in plan order when
     ``specs`` is given (others dropped; each carries the plan's tags)."""
-    from dataclasses import replace
 
     recs = ResultStore(out_dir, writable=writable).latest(generation)
     if specs is None:
@@ -297,7 +302,6 @@ def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[RunSpec] | 
     written["summary"] = write_csv(out / "summary.csv", summary)
     written["comparison"] = write_csv(out / "comparison.csv", comparison_rows(summary))
     written["paired"] = write_csv(out / "paired.csv", paired_rows(records))
-    from auvsim.study.figures import write_heatmaps, write_recording
 
     written["heatmaps"] = write_heatmaps(study, records, out)
     sobol = sobol_rows(study, records)
@@ -327,7 +331,6 @@ def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> 
     """(estimated wall time of ``specs`` on ``workers`` cores, s; seconds per simulated
     second of each plant/controller pair): the first planned run of each pair is flown here
     once to time it (its build included, as in a fresh worker)."""
-    from auvsim.study.execute import execute_run
 
     ctx = RunContext(base=study.base, trace_dt_s=0.0, cache=False)
     rate: dict[str, float] = {}
@@ -349,9 +352,7 @@ def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> 
 def dry_run_text(study: Study, specs: Sequence[RunSpec], out: Path, workers: int | None, scheduler: Any) -> str:
     """What ``--dry-run`` prints: the plan's size by section and kind, what the folder holds
     already, and the estimated wall time. Creates nothing."""
-    from collections import Counter
 
-    from auvsim.study.plan import plan_size
 
     by_sec = Counter(t.split("/")[0] for s in specs for t in s.tags)
     by_kind = Counter(f"{s.plant}/{s.controller}" for s in specs)

@@ -247,7 +247,8 @@ def paired_rows(records: Sequence[RunRecord], metrics: Sequence[str] = PAIRED_ME
     overrides and noise seed - with its interval, median, how often A is worse, and the
     Wilcoxon signed-rank p. Pairs where a run failed or diverged are counted, not compared."""
     rows = []
-    sections: dict[tuple[str, str], dict[tuple[str, int], dict[str, RunRecord]]] = defaultdict(lambda: defaultdict(dict))
+    sections: dict[tuple[str, str], dict[tuple[str, int], dict[str, RunRecord]]] = \
+        defaultdict(lambda: defaultdict(dict))
     for r in records:
         for sec in sorted({t.split("/")[0] for t in r.tags}):
             if sec == "saltelli":
@@ -297,7 +298,8 @@ def monte_carlo_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     return rows
 
 
-def sobol_rows(study: Study, records: Sequence[RunRecord], metrics: Sequence[str] | None = None) -> list[dict[str, Any]]:
+def sobol_rows(study: Study, records: Sequence[RunRecord],
+               metrics: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """sobol.csv: first-order and total Sobol index of each Monte Carlo parameter on each
     metric, per plant and controller, from a ``saltelli`` study (empty otherwise)."""
     mc = study.monte_carlo
@@ -315,7 +317,7 @@ def sobol_rows(study: Study, records: Sequence[RunRecord], metrics: Sequence[str
     for plant in study.plants:
         for ctrl in study.controllers:
             for m in metrics:
-                def f(block: str) -> np.ndarray:
+                def f(block: str, plant: str = plant, ctrl: str = ctrl, m: str = m) -> np.ndarray:
                     out = np.full(n, np.nan)
                     for j in range(n):
                         recs = by_role.get((plant, ctrl, block, j), [])
@@ -398,7 +400,7 @@ def attribution_rows(study: Study, records: Sequence[RunRecord]) -> list[dict[st
         metric = a.metric
         for plant in a.plants:
             for ctrl in a.controllers or study.controllers:
-                def pick(role: str) -> list[RunRecord]:
+                def pick(role: str, plant: str = plant, ctrl: str = ctrl) -> list[RunRecord]:
                     return sorted((r for r in tags.get(f"attribution/{plant}/{role}", []) if r.controller == ctrl),
                                   key=lambda r: r.seed)
 

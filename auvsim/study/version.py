@@ -28,6 +28,7 @@ from typing import Any
 
 from auvsim.paths import REPO_ROOT
 from auvsim.results.provenance import git_revision, package_versions
+import socket
 
 #: Packages whose code runs inside a run (their versions decide its numbers).
 RESULT_PACKAGES: tuple[str, ...] = ("mujoco", "numpy", "scipy", "osqp", "daqp")
@@ -156,7 +157,6 @@ def check_worker_version(expected: ResultsVersion) -> None:
         mine = current_version([p for p, _ in expected.controllers], with_git=False)
         diff = _checked[fp] = expected.differences(mine)
     if diff:
-        import socket
 
         raise VersionMismatch(f"worker {socket.gethostname()} runs another version than the driver "
                               f"(driver -> worker): {'; '.join(diff)}")

@@ -53,7 +53,8 @@ CALIBRATION_PARAMETERS: tuple[FitParameter, ...] = (
     FitParameter("hull_cn_alpha", 0.5, 2.5, "1/rad",
                  "hull normal-force slope on pi D^2/4: Prestero/Hoerner REMUS 1.5-2"),
     FitParameter("hull_cd0", 0.1, 0.4, "-",
-                 "hull axial drag on the frontal area: streamlined bodies 0.1, up to 0.4 (REMUS 100 with its appendages 0.42 [F])"),
+                 "hull axial drag on the frontal area: streamlined bodies 0.1, up to 0.4 "
+                 "(REMUS 100 with its appendages 0.42 [F])"),
 )
 
 #: The fixed (not fitted) values, with why.

@@ -142,5 +142,5 @@ def mismatch(A: np.ndarray, B: np.ndarray, A_ref: np.ndarray, B_ref: np.ndarray,
             "io_gain_log_ratio": {"theta/delta": lr[0].real.tolist(), "z/delta": lr[1].real.tolist()},
             "io_phase_deg": {"theta/delta": np.degrees(lr[0].imag).tolist(),
                              "z/delta": np.degrees(lr[1].imag).tolist()},
-            "residuals": dict(zip(FEATURE_NAMES, r.tolist())),
-            "ratios": dict(zip(FEATURE_NAMES, (f / fr).tolist()))}
+            "residuals": dict(zip(FEATURE_NAMES, r.tolist(), strict=False)),
+            "ratios": dict(zip(FEATURE_NAMES, (f / fr).tolist(), strict=False))}

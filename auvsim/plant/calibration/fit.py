@@ -112,7 +112,7 @@ def fit_least_squares(model_entries, params: Sequence[FitParameter], target: np.
     names = [p.name for p in params]
 
     def to_values(u: np.ndarray) -> dict[str, float]:
-        return {n: float(v) for n, v in zip(names, lo + np.clip(u, 0.0, 1.0) * (hi - lo))}
+        return {n: float(v) for n, v in zip(names, lo + np.clip(u, 0.0, 1.0) * (hi - lo), strict=False)}
 
     def resid(u: np.ndarray) -> np.ndarray:
         try:
@@ -129,7 +129,7 @@ def fit_least_squares(model_entries, params: Sequence[FitParameter], target: np.
         missing = [n for n in names if n not in x0]
         if missing:
             raise ValueError(f"x0: missing parameters {missing}")
-        u0 = np.array([(x0[n] - l) / (h - l) for n, l, h in zip(names, lo, hi)])
+        u0 = np.array([(x0[n] - a) / (b - a) for n, a, b in zip(names, lo, hi, strict=False)])
         starts.append(np.clip(u0, 1e-3, 1 - 1e-3))
     else:
         starts.append(np.full(len(names), 0.5))
@@ -146,7 +146,7 @@ def fit_least_squares(model_entries, params: Sequence[FitParameter], target: np.
     cost, sol = best
     values = to_values(sol.x)
     at_bound = {}
-    for n, u in zip(names, sol.x):
+    for n, u in zip(names, sol.x, strict=False):
         at_bound[n] = "lower" if u <= 1e-3 else ("upper" if u >= 1 - 1e-3 else "")
     e = np.asarray(model_entries(values), dtype=float)
     return FitResult(

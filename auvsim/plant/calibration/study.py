@@ -47,6 +47,7 @@ from auvsim.plant.calibration.mjcf_edit import write_design_scene
 from auvsim.plant.trim import TrimError
 from auvsim.plant.vehicle import Vehicle, VehicleVariant
 from auvsim.plant.vehicles import vehicle_dir
+from mpc.model import PAPER_A, PAPER_B
 
 __all__ = ["CalibrationStudy", "CalibrationStudyConfig", "StartDesign", "calibration_record",
            "offnominal_sweep", "poles", "run_calibration_study"]
@@ -232,7 +233,6 @@ def run_calibration_study(cfg: CalibrationStudyConfig, model_dir: Path | str) ->
         cfg: the settings.
         model_dir: folder for the calibrated vehicle's ``auv.xml`` and ``scene.xml`` (created).
     """
-    from mpc.model import PAPER_A, PAPER_B
 
     speed = cfg.speed_mps
     A13, B13 = np.array(PAPER_A), np.array(PAPER_B).reshape(4, 1)
@@ -285,8 +285,8 @@ def run_calibration_study(cfg: CalibrationStudyConfig, model_dir: Path | str) ->
 
 def _fit_record(c: Calibration) -> dict[str, Any]:
     return {"values": dict(c.fit.values), "at_bound": dict(c.fit.at_bound), "cost": c.fit.cost,
-            "features_fit": dict(zip(FEATURE_NAMES, c.fit.entries_fit.tolist())),
-            "residuals": dict(zip(FEATURE_NAMES, c.fit.residuals.tolist())),
+            "features_fit": dict(zip(FEATURE_NAMES, c.fit.entries_fit.tolist(), strict=False)),
+            "residuals": dict(zip(FEATURE_NAMES, c.fit.residuals.tolist(), strict=False)),
             "pole_weight": c.pole_weight, "weights": c.weights.tolist(), "io_weight": c.io_weight,
             "io_gain_log_ratio": c.io_log_ratio.real.tolist(),
             "io_phase_deg": np.degrees(c.io_log_ratio.imag).tolist(), "success": c.fit.success,
@@ -300,17 +300,17 @@ def calibration_record(s: CalibrationStudy) -> dict[str, Any]:
     cfg, lin = s.config, s.lin
     return {
         "speed_mps": cfg.speed_mps, "depth_m": cfg.depth_m,
-        "target_features": dict(zip(FEATURE_NAMES, s.target.tolist())),
+        "target_features": dict(zip(FEATURE_NAMES, s.target.tolist(), strict=False)),
         "parameters": [{"name": p.name, "lower": p.lower, "upper": p.upper, "unit": p.unit, "why": p.why}
                        for p in CALIBRATION_PARAMETERS],
         "fixed": {k: {"value": v, "why": w} for k, (v, w) in CALIBRATION_FIXED.items()},
         "fit": _fit_record(s.cal), "alternatives": {k: _fit_record(v) for k, v in s.alternatives.items()},
         "best_by_length": s.by_length,
-        "baseline_features": dict(zip(FEATURE_NAMES, s.baseline_features.tolist())),
+        "baseline_features": dict(zip(FEATURE_NAMES, s.baseline_features.tolist(), strict=False)),
         "mjcf_values": dict(s.cal.design.mjcf_values()),
         "actuator_sizing": s.sizing,
         "mujoco": {"A": lin.A.tolist(), "B": lin.B.ravel().tolist(), "poles": poles(lin.A),
-                   "features": dict(zip(FEATURE_NAMES, s.features_mujoco.tolist())),
+                   "features": dict(zip(FEATURE_NAMES, s.features_mujoco.tolist(), strict=False)),
                    "analytic_vs_mujoco_max_rel": s.analytic_vs_mujoco, "trim": lin.as_dict()["trim"],
                    "summary": summarize(lin.A, lin.B).as_dict(),
                    "vs_eq13": mismatch(lin.A, lin.B, s.target_A, s.target_B)},

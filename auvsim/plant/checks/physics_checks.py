@@ -28,6 +28,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from mpc.schema import whole_multiple
+import tomllib
+from auvsim.plant import vehicles
 
 
 __all__ = ["SurfaceCheck", "WaveFollowing", "PropulsionCheck", "surface_check", "wave_following",
@@ -67,9 +69,7 @@ class SurfaceCheck:
 def _profile(vehicle, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
     """The vehicle's hull profile r(x) from its ``hydro.toml`` at ``n`` strips (x increasing,
     m): far finer than the kernel's sections, for the expected values."""
-    import tomllib
 
-    from auvsim.plant import vehicles
 
     hm = vehicle.hydro_model
     if hm is None:
@@ -183,7 +183,7 @@ def surface_check(vehicle, mass_fraction: float = 0.5, fall_time_s: float = 0.3)
     vehicle.set_state_frd(z0, 0.0, np.zeros(6))
     n = max(1, int(round(fall_time_s / vehicle.dt)))
     ts, zs = [0.0], [z0]
-    for k in range(n):
+    for _k in range(n):
         vehicle.step(1)
         s = vehicle.marine_state()
         ts.append(s.t)

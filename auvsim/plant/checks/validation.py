@@ -29,6 +29,10 @@ import numpy as np
 
 from auvsim.plant import frames
 from auvsim.plant.linearize import linearize_at_state
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+from auvsim.plant.linearize import scale_eq13_to_speed
+from mpc.model import PAPER_A, PAPER_B
 
 __all__ = ["DEPTH_PLANE_DERIVATIVES", "DerivativeEntry", "StepResponse", "StepComparison",
            "reference_linear_model", "step_response_comparison", "depth_plane_derivatives",
@@ -226,8 +230,6 @@ def reference_linear_model(vehicle, speed_mps: float) -> tuple[np.ndarray, np.nd
     U = float(speed_mps)
     ref = reference_derivatives(vehicle.scene_path.parent, U)
     if not ref:
-        from auvsim.plant.linearize import scale_eq13_to_speed
-        from mpc.model import PAPER_A, PAPER_B
 
         A, B = scale_eq13_to_speed(np.array(PAPER_A), np.array(PAPER_B), U)
         return A, B.ravel(), "eq. 13" + ("" if abs(U - 5.0) < 1e-12 else " carried to U by eq. 5")
@@ -292,8 +294,6 @@ def step_response_comparison(vehicle, speed_mps: float, step_rad: float, duratio
     vehicle's first-order servo lag from their own trims: Prestero's depth-plane equations
     with his published coefficients (constant thrust trimming his model) when the vehicle's
     ``reference.toml`` has them, else the linear reference model (:func:`reference_linear_model`)."""
-    from scipy.integrate import solve_ivp
-    from scipy.optimize import root
 
     sim = plane_step_response(vehicle, speed_mps, step_rad, duration_s, depth_m)
     T = vehicle.servo_timeconst_s

@@ -14,6 +14,10 @@ from dataclasses import dataclass
 
 from auvsim.plant.checks.physics_checks import (PropulsionCheck, SurfaceCheck, WaveFollowing, propulsion_check,
                                    surface_check, wave_following)
+from auvsim.plant.checks import validation
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from pathlib import Path
+from auvsim.results.run_folder import write_json
 
 __all__ = ["SETTINGS", "ValidationResult", "validate_vehicle", "write_validation"]
 
@@ -73,8 +77,6 @@ class ValidationResult:
 def validate_vehicle(name: str) -> ValidationResult:
     """Run every check on vehicle ``name`` (a fresh vehicle per check: the checks set state
     and the surface check lightens its vehicle)."""
-    from auvsim.plant.checks import validation
-    from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
     S = SETTINGS
     base = Vehicle.load(name)
@@ -115,14 +117,12 @@ def _rel(a: float, b: float) -> str:
 def write_validation(res: ValidationResult, out_dir) -> list:
     """Write ``validation.json``, ``report.md`` and the figures into ``out_dir``; returns
     the paths."""
-    from pathlib import Path
 
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from auvsim.results.run_folder import write_json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
