@@ -272,7 +272,7 @@ class MPCConfig:
         if "Ts" not in d:
             raise fail(ConfigError, source, "Ts", "required setting missing")
         # "default" spells the toolbox default (None) in a file, where None cannot be written.
-        kwargs = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
+        kwargs: dict[str, Any] = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
         return cls(**kwargs, source=source)
 
 
@@ -388,7 +388,8 @@ def _read_controller_tables(path: str, text: str | None, seen: tuple[str, ...]
         raise fail(ConfigError, path, "", f"not valid TOML ({exc})") from None
     check_keys(doc, ("mpc", "constraints", "base"), path, what="table ([mpc], [constraints] and an optional "
                                                               "base = \"file.toml\")")
-    mpc_t, cons_t = {}, {}
+    mpc_t: dict[str, Any] = {}
+    cons_t: dict[str, Any] = {}
     if "base" in doc:
         if not isinstance(doc["base"], str):
             raise fail(ConfigError, path, "base", f"expected a file name, got {doc['base']!r}")

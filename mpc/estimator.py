@@ -62,7 +62,7 @@ def _observable(A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> bool:
 
 
 def augment_output_disturbances(model: LinearModel, Ad: np.ndarray | None = None,
-                                 C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                                 C: np.ndarray | None = None) -> tuple[np.ndarray, tuple[int, ...]]:
     """Choose integrated output disturbances the toolbox way.
 
     Args:

@@ -140,6 +140,7 @@ class LinearModel:
 
     @property
     def nv(self) -> int:
+        assert self.Bv is not None  # (nx, 0) from __post_init__ when there is none
         return self.Bv.shape[1]
 
     @property

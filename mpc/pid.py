@@ -230,7 +230,7 @@ class CascadedPID:
             return self._record(self._u_prev, 0.0, QPStatus.FALLBACK_HOLD, 0, t0, held=True)
 
         # Filtered derivatives of the measurements (zero on the first sample).
-        if self._z_last is not None:
+        if self._z_last is not None and self._theta_last is not None:  # set together
             self._zdot = self._a_z * self._zdot + (1 - self._a_z) * (z - self._z_last) / Ts
             self._q = self._a_q * self._q + (1 - self._a_q) * (theta - self._theta_last) / Ts
         self._z_last, self._theta_last = z, theta

@@ -36,7 +36,7 @@ import typing
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal, TypeVar, get_args, get_origin
 
 import numpy as np
 
@@ -109,7 +109,10 @@ def label(source: str, cls: type) -> str:
     return cls.__name__ if source in ("<code>", "") else source
 
 
-def fail(error: type[Exception], source: str, key: str, message: str) -> Exception:
+_E = TypeVar("_E", bound=Exception)
+
+
+def fail(error: type[_E], source: str, key: str, message: str) -> _E:
     """The error ``SOURCE: key: message`` (``SOURCE: message`` without a key), to raise."""
     return error(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
@@ -262,7 +265,7 @@ def _compile(tp: Any, r: Rule) -> _Conv:
         allowed = get_args(tp)
         return _Conv(lambda v, k, s, e: check_choice(v, allowed, k, s, e), lambda v: v in allowed,
                      "one of " + ", ".join(repr(a) for a in allowed))
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return _Conv(lambda v, k, s, e: build(tp, check_table(v, k, s, e), s, k, e),
                      lambda v: isinstance(v, Mapping), "a table")
     if origin is tuple:
@@ -391,7 +394,7 @@ def build(cls: type, table: Mapping[str, Any], source: str, prefix: str = "",
 def validate(obj: Any, source: str, error: type[Exception] = ConfigError) -> None:
     """Convert and check every setting of the dataclass ``obj`` in place (from ``__post_init__``)."""
     set_ = object.__setattr__
-    for name, conv in _plan(type(obj)).items():
+    for name, conv in _plan(obj.__class__).items():
         value = getattr(obj, name)
         new = conv(value, name, source, error)
         if new is not value:

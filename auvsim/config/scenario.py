@@ -218,7 +218,7 @@ def _is_optional_field(cls: type, parts: list[str]) -> bool:
             return False
         if i < len(parts) - 1:
             tp = typing.get_type_hints(cls)[part]
-            if not dataclasses.is_dataclass(tp):
+            if not (isinstance(tp, type) and dataclasses.is_dataclass(tp)):
                 return False
             cls = tp
     return True

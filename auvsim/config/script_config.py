@@ -44,7 +44,7 @@ def _check_required(cls: type, data: Mapping[str, Any], source: str, prefix: str
                 raise ScenarioError(f"{source}: {key}: expected a value, got none (the key is missing)")
             continue
         tp = hints[f.name]
-        if dataclasses.is_dataclass(tp) and isinstance(data[f.name], Mapping):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp) and isinstance(data[f.name], Mapping):
             _check_required(tp, data[f.name], source, f"{key}.")
 
 
@@ -58,7 +58,7 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], source: str) -> T
         raise
     except ValueError as exc:  # a check across keys in the dataclass's __post_init__
         raise ScenarioError(f"{source}: {exc}") from None
-    if any(f.name == "source" for f in dataclasses.fields(cls)):
+    if any(f.name == "source" for f in dataclasses.fields(cfg)):
         cfg = dataclasses.replace(cfg, source=source)
     return cfg
 

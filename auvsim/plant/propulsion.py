@@ -152,20 +152,26 @@ class PropellerParams:
                              f"(known: {', '.join(PROPULSION_KEYS)})")
         v = {k: _entry(table, k, source) for k in PROPULSION_KEYS}
 
+        def req(key: str) -> float:  # a required key: _entry raised if it is missing
+            value = v[key]
+            assert value is not None
+            return value
+
         def poly(name: str) -> tuple[float, ...]:
-            c = [v[f"{name}_0"], v[f"{name}_1"]]
-            if v[f"{name}_2"] is not None:
-                c.append(v[f"{name}_2"])
+            c = [req(f"{name}_0"), req(f"{name}_1")]
+            c2 = v[f"{name}_2"]
+            if c2 is not None:
+                c.append(c2)
             return tuple(float(x) for x in c)
 
-        return cls(diameter_m=v["diameter"], kt=poly("kt"), kq=poly("kq"),
-                   wake_fraction=v["wake_fraction"], thrust_deduction=v["thrust_deduction"],
-                   rpm_min=v["rpm_min"], rpm_max=v["rpm_max"],
-                   motor_timeconst_s=v["motor_timeconst"],
+        return cls(diameter_m=req("diameter"), kt=poly("kt"), kq=poly("kq"),
+                   wake_fraction=req("wake_fraction"), thrust_deduction=req("thrust_deduction"),
+                   rpm_min=req("rpm_min"), rpm_max=req("rpm_max"),
+                   motor_timeconst_s=req("motor_timeconst"),
                    x_m=0.0 if v["x"] is None else v["x"],
                    torque_sign=1.0 if v["torque_sign"] is None else v["torque_sign"],
-                   nominal_speed_mps=v["nominal_speed"],
-                   speed_hold_bandwidth_rad_s=v["speed_hold_bandwidth"], source=source)
+                   nominal_speed_mps=req("nominal_speed"),
+                   speed_hold_bandwidth_rad_s=req("speed_hold_bandwidth"), source=source)
 
 
 class Propeller:

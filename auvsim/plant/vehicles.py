@@ -35,6 +35,8 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Mapping
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -188,8 +190,18 @@ def vehicle_dir(name: str) -> Path:
 
 
 # --------------------------------------------------------------------------- parsing
-def _coef(tab: dict, key: str, src: Path, prefix: str, unit: str | None = None,
+@overload
+def _coef(tab: Mapping[str, Any], key: str, src: Path, prefix: str, unit: str | None = None,
+          required: bool = True, *, default: float) -> Coefficient: ...
+@overload
+def _coef(tab: Mapping[str, Any], key: str, src: Path, prefix: str, unit: str | None = None,
+          required: Literal[True] = True, default: None = None) -> Coefficient: ...
+@overload
+def _coef(tab: Mapping[str, Any], key: str, src: Path, prefix: str, unit: str | None = None,
+          required: bool = True, default: None = None) -> Coefficient | None: ...
+def _coef(tab: Mapping[str, Any], key: str, src: Path, prefix: str, unit: str | None = None,
           required: bool = True, default: float | None = None) -> Coefficient | None:
+    """One ``{value, unit, source}`` entry; None only for an absent optional key without a default."""
     full = f"{prefix}.{key}" if prefix else key
     if key not in tab:
         if required:
@@ -225,7 +237,7 @@ def _parse_term(name: str, src: Path) -> tuple[int, int, int]:
     return WRENCH_COMPONENTS.index(m.group(1)), idx[0], idx[1]
 
 
-def _myring(tab: dict, src: Path, n_strips: int, coefs: dict) -> HullProfile:
+def _myring(tab: Mapping[str, Any], src: Path, n_strips: int, coefs: dict[str, Coefficient]) -> HullProfile:
     """Myring (1976) profile as Prestero (2001) ch. 2 writes it; x of the nose tip given."""
     keys = ("nose_length", "nose_offset", "midbody_length", "tail_length", "tail_offset",
             "nose_exponent", "tail_angle", "diameter", "nose_x")
@@ -242,19 +254,19 @@ def _myring(tab: dict, src: Path, n_strips: int, coefs: dict) -> HullProfile:
     edges = np.linspace(0.0, length, n_strips + 1)
     xi = 0.5 * (edges[1:] + edges[:-1])  # distance aft of the nose tip
     r = np.empty_like(xi)
-    for k, s in enumerate(xi):
+    for i, s in enumerate(xi):
         if s < a - a_off:
-            r[k] = 0.5 * d * max(0.0, 1.0 - ((s + a_off - a) / a) ** 2) ** (1.0 / n)
+            r[i] = 0.5 * d * max(0.0, 1.0 - ((s + a_off - a) / a) ** 2) ** (1.0 / n)
         elif s <= l_f:
-            r[k] = 0.5 * d
+            r[i] = 0.5 * d
         else:
             e = s - l_f
-            r[k] = (0.5 * d - (3.0 * d / (2.0 * c_ ** 2) - math.tan(th) / c_) * e ** 2
+            r[i] = (0.5 * d - (3.0 * d / (2.0 * c_ ** 2) - math.tan(th) / c_) * e ** 2
                     + (d / c_ ** 3 - math.tan(th) / c_ ** 2) * e ** 3)
     return HullProfile(stations_x_m=x_nose - xi, radii_m=r, widths_m=np.diff(edges))
 
 
-def _spheroid(tab: dict, src: Path, n_strips: int, coefs: dict) -> HullProfile:
+def _spheroid(tab: Mapping[str, Any], src: Path, n_strips: int, coefs: dict[str, Coefficient]) -> HullProfile:
     vals = {}
     for k in ("length", "diameter", "centre_x"):
         c = _coef(tab, k, src, "hull", "m")

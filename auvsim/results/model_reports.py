@@ -130,10 +130,10 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("| feature | eq. 13 | fit (analytic) | MuJoCo (calibrated) | ratio MuJoCo / eq. 13 | "
              "log-ratio residual | equal-weight fit | REMUS baseline |")
     L.append("|---|---|---|---|---|---|---|---|")
-    for k, n in enumerate(FEATURE_NAMES):
-        L.append(f"| {n} | {target[k]:.4g} | {cal.fit.entries_fit[k]:.4g} | {feats_mj[k]:.4g} | "
-                 f"{feats_mj[k] / target[k]:.3g} | {cal.fit.residuals[k]:+.3f} | "
-                 f"{cal0.fit.entries_fit[k]:.4g} | {default_feats[k]:.4g} |")
+    for i, n in enumerate(FEATURE_NAMES):
+        L.append(f"| {n} | {target[i]:.4g} | {cal.fit.entries_fit[i]:.4g} | {feats_mj[i]:.4g} | "
+                 f"{feats_mj[i] / target[i]:.3g} | {cal.fit.residuals[i]:+.3f} | "
+                 f"{cal0.fit.entries_fit[i]:.4g} | {default_feats[i]:.4g} |")
     L.append("")
     L.append(f"Cost 0.5 sum r^2: default fit {cal.fit.cost:.3f}, equal-weight fit {cal0.fit.cost:.3f} "
              f"(its own measure), RMS log-ratio mismatch of the calibrated MuJoCo vehicle "
@@ -187,8 +187,8 @@ def calibration_report(s: CalibrationStudy) -> str:
     for k in need:
         L.append(f"| {k} | {need[k]:.4g} | {have[k]:.4g} |")
     L.append("")
-    for k, v in s.demands.items():
-        L.append(f"- {k}: " + ", ".join(f"{a} {b:.4g}" for a, b in v.items()))
+    for name, demand in s.demands.items():
+        L.append(f"- {name}: " + ", ".join(f"{a} {b:.4g}" for a, b in demand.items()))
     if off is not None:
         L.append("")
         L.append("## Off-nominal mismatch of the calibrated MuJoCo vehicle")

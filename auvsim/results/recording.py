@@ -509,7 +509,7 @@ class Recorder:
         if properties:
             values = {k: str(v) for k, v in properties.items() if v is not None}
             for r in self._streams:
-                r.send_property("run", rr.AnyValues(**values))
+                r.send_property("run", rr.AnyValues(**values))  # type: ignore[arg-type]  # rerun's **kwargs: mypy matches them to drop_untyped_nones
         self._bounds: dict[str, Bounds] = {}
         self._drawing: dict[str, VehicleDrawing | None] = {}
         self._index: dict[str, int] = {p: i for i, p in enumerate(self.prefixes)}
@@ -682,10 +682,11 @@ class Recorder:
         self._warn(f"live Rerun stream lost ({_last_error_line(str(exc))}); recording to {self.path} only")
         live, self.live = self.live, None
         self._streams = [self.rec]
-        try:
-            live.disconnect()
-        except Exception:
-            pass
+        if live is not None:
+            try:
+                live.disconnect()
+            except Exception:
+                pass
 
     def close(self) -> None:
         """Flush (with timeouts) and close the sinks: writes the file footer."""
@@ -780,13 +781,13 @@ class Recorder:
                       static=True)
         suffix = f" ({label})" if len(self.prefixes) > 1 else ""
         main_width, comp_width = 2.5, 1.2
-        for path, (name, color) in SERIES.items():
+        for path, (name, series_color) in SERIES.items():
             if index > 0 and path.endswith(_MAIN_ONLY):
                 continue
             bound = path.endswith(("/min", "/max"))
             width = 1.0 if bound else (main_width if index == 0 else comp_width)
             visible = not path.endswith("/measured")  # noisy measurements: off by default, one click on
-            self._log(f"{prefix}{path}", rr.SeriesLines(names=name + suffix, colors=[_shade(color, index)],
+            self._log(f"{prefix}{path}", rr.SeriesLines(names=name + suffix, colors=[_shade(series_color, index)],
                                                          widths=width, visible_series=[visible]), static=True)
         self._bounds[prefix] = bounds
         self._drawing[prefix] = drawing
@@ -901,14 +902,17 @@ class Recorder:
         pos = result.position_ned_m[np.all(np.isfinite(result.position_ned_m), axis=1)]
         self._log(f"{prefix}world/track", rr.LineStrips3D([pos], colors=[color], labels=[label]), static=True)
         root = f"track_view/{prefix.rstrip('/') or 'main'}"
+        # Radius.ui_points is typed ArrayLike in rerun, LineStrips3D's radii narrower: ignores below are for that.
+        path_radius = [rr.components.Radius.ui_points(2.0 if index == 0 else 1.2)]
         self._log(f"{root}/path", rr.LineStrips3D([pos], colors=[color],
                                                   labels=[f"{label} (depth x{self.track_exaggeration})"],
-                                                   radii=[rr.components.Radius.ui_points(2.0 if index == 0 else 1.2)]),
+                                                  radii=path_radius),  # type: ignore[arg-type]
                   static=True)
         if index == 0:
             ref = np.column_stack([pos[:, 0], pos[:, 1], result.signals["reference_depth_m"][: len(pos)]])
+            thin = [rr.components.Radius.ui_points(1.0)]
             self._log("track_view/reference", rr.LineStrips3D([ref], colors=[[214, 39, 40]], labels=["reference r"],
-                                                              radii=[rr.components.Radius.ui_points(1.0)]), static=True)
+                                                              radii=thin), static=True)  # type: ignore[arg-type]
             self._log("track_view/surface", rr.LineStrips3D([[[pos[0, 0], 0.0, 0.0], [pos[-1, 0], 0.0, 0.0]]],
                                                             colors=[[90, 160, 220]], labels=["surface"]), static=True)
 

@@ -87,7 +87,7 @@ def save_arrays(path: Path | str, result: RunResult) -> Path:
     """The run's arrays as a compressed .npz (for analysis and tests), with ``Ts_s`` (the
     sample time, s), ``output_names``, ``units`` (a JSON object: array name -> unit) and
     ``status_names`` (JSON: status code -> name). :func:`auvsim.results.runs.load_run` reads it back."""
-    arrays = {f"signal_{k}": v for k, v in result.signals.items()}
+    arrays: dict[str, Any] = {f"signal_{k}": v for k, v in result.signals.items()}
     arrays.update(position_ned_m=result.position_ned_m, quat_nb_wxyz=result.quat_nb_wxyz, y_pred=result.y_pred,
                   x_est=result.x_est, d_est=result.d_est, innovation=result.innovation)
     units = {k: ARRAY_UNITS.get(k.removeprefix("signal_"), "") for k in arrays}
@@ -137,9 +137,11 @@ def summary_table(columns: Mapping[str, Mapping[str, Any]], bounds: Bounds, wind
         cells = [(_cell(m.get(key), fmt) if key else fn(m)) for m in columns.values()]
         for other in names[1:]:
             a, b = columns[names[0]].get(key) if key else None, columns[other].get(key) if key else None
-            numbers = isinstance(a, (int, float)) and isinstance(b, (int, float))
-            cells.append(format(a - b, "+" + fmt) if diff and numbers
-                         and math.isfinite(a) and math.isfinite(b) else "")
+            if (diff and isinstance(a, (int, float)) and isinstance(b, (int, float))
+                    and math.isfinite(a) and math.isfinite(b)):
+                cells.append(format(a - b, "+" + fmt))
+            else:
+                cells.append("")
         rows.append((label, cells))
 
     add("samples", "n_samples", fmt="d")

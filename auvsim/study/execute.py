@@ -48,7 +48,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any, Protocol
@@ -487,7 +487,8 @@ def make_executor(workers: int | None, scheduler: Any, batch: int, n_todo: int,
     return PoolExecutor(min(n, n_todo), batch)
 
 
-def iter_records(executor: Executor, specs: Iterable[RunSpec], ctx: RunContext) -> Iterator[RunRecord]:
+def iter_records(executor: Executor, specs: Iterable[RunSpec],
+                 ctx: RunContext) -> Generator[RunRecord, None, None]:
     """``executor.run`` that always closes the executor (also on interrupt)."""
     try:
         yield from executor.run(list(specs), ctx)

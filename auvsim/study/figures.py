@@ -141,6 +141,7 @@ def write_heatmaps(study: Study, records: Sequence[RunRecord], out: Path) -> lis
                             color = "red" if not np.isfinite(v) else color
                         ax.text(i, j, text, ha="center", va="center", color=color, fontsize=6.5)
             unit = METRIC_UNITS.get(metric, "")
+            assert im is not None  # ctrls is never empty (a study names at least one controller)
             fig.colorbar(im, ax=axes[0].tolist(), label=f"{metric} [{unit}]" if unit else metric)
             fig.suptitle(f"{study.name}: {metric} on {plant} (mean over completed runs)\nhatched: completed but never "
                          "settled (undefined); 'N failed' / 'N div': runs not completed, left out of the value; "

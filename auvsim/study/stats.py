@@ -26,7 +26,7 @@ N_BOOT = 2000
 _HUGE = 1e300  # stands in for +inf inside quantile interpolation
 
 
-def _clean(values: Sequence[float]) -> np.ndarray:
+def _clean(values: Sequence[float] | np.ndarray) -> np.ndarray:
     v = np.asarray(values, dtype=float)
     return v[~np.isnan(v)]
 
@@ -40,7 +40,8 @@ def quantile(values: Sequence[float] | np.ndarray, q: float, axis: int | None = 
     return float(out) if np.ndim(out) == 0 else out
 
 
-def bootstrap_ci(values: Sequence[float], stat: Callable[..., np.ndarray] = np.mean, level: float = LEVEL,
+def bootstrap_ci(values: Sequence[float] | np.ndarray, stat: Callable[..., np.ndarray | float] = np.mean,
+                 level: float = LEVEL,
                  n_boot: int = N_BOOT, seed: int = 0) -> tuple[float, float]:
     """Percentile bootstrap interval of ``stat`` (called as ``stat(samples, axis=1)``).
 
@@ -57,7 +58,7 @@ def bootstrap_ci(values: Sequence[float], stat: Callable[..., np.ndarray] = np.m
     return float(quantile(s, a)), float(quantile(s, 1 - a))
 
 
-def quantile_stat(q: float) -> Callable[..., np.ndarray]:
+def quantile_stat(q: float) -> Callable[..., np.ndarray | float]:
     """``stat`` for :func:`bootstrap_ci`: the ``q`` quantile along an axis."""
     return lambda x, axis=None: quantile(x, q, axis=axis)
 
@@ -81,7 +82,7 @@ class Paired:
     p_wilcoxon: float
 
 
-def paired(a: Sequence[float], b: Sequence[float]) -> Paired:
+def paired(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray) -> Paired:
     """Compare ``a`` and ``b`` elementwise (NaN in either: the pair is excluded)."""
     a_, b_ = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ok = ~(np.isnan(a_) | np.isnan(b_)) & np.isfinite(a_) & np.isfinite(b_)
@@ -126,7 +127,8 @@ def _sobol_point(fA: np.ndarray, fB: np.ndarray, fAB: np.ndarray) -> tuple[np.nd
     return s1, st
 
 
-def sobol_indices(fA: Sequence[float], fB: Sequence[float], fAB: np.ndarray, level: float = LEVEL,
+def sobol_indices(fA: Sequence[float] | np.ndarray, fB: Sequence[float] | np.ndarray, fAB: np.ndarray,
+                  level: float = LEVEL,
                   n_boot: int = N_BOOT, seed: int = 0) -> SobolIndices:
     """Sobol indices from model values on Saltelli's blocks.
 
@@ -134,17 +136,17 @@ def sobol_indices(fA: Sequence[float], fB: Sequence[float], fAB: np.ndarray, lev
         fA, fB: (N,) values on the rows of A and B.
         fAB: (d, N) values on the rows of AB_i (A with column i taken from B).
     """
-    fA, fB, fAB = np.asarray(fA, float), np.asarray(fB, float), np.asarray(fAB, float)
-    ok = np.isfinite(fA) & np.isfinite(fB) & np.all(np.isfinite(fAB), axis=0)
-    fA, fB, fAB = fA[ok], fB[ok], fAB[:, ok]
-    d, n = fAB.shape
-    if n < 2 or np.var(np.concatenate([fA, fB])) == 0:
+    fa, fb, fab = np.asarray(fA, float), np.asarray(fB, float), np.asarray(fAB, float)
+    ok = np.isfinite(fa) & np.isfinite(fb) & np.all(np.isfinite(fab), axis=0)
+    fa, fb, fab = fa[ok], fb[ok], fab[:, ok]
+    d, n = fab.shape
+    if n < 2 or np.var(np.concatenate([fa, fb])) == 0:
         nan = np.full(d, np.nan)
         return SobolIndices(nan, np.full((d, 2), np.nan), nan, np.full((d, 2), np.nan), n, int((~ok).sum()))
-    s1, st = _sobol_point(fA, fB, fAB)
+    s1, st = _sobol_point(fa, fb, fab)
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, n, size=(n_boot, n))
-    b1, bt = _sobol_point(fA[idx], fB[idx], np.moveaxis(fAB[:, idx], 0, 1))  # (n_boot, d)
+    b1, bt = _sobol_point(fa[idx], fb[idx], np.moveaxis(fab[:, idx], 0, 1))  # (n_boot, d)
     a = (1 - level) / 2
     ci1 = np.column_stack([np.quantile(b1, a, axis=0), np.quantile(b1, 1 - a, axis=0)])
     cit = np.column_stack([np.quantile(bt, a, axis=0), np.quantile(bt, 1 - a, axis=0)])

@@ -334,7 +334,8 @@ class ResultStore:
         gdir = self._gen_dir(None)
         assert gdir is not None, "open_generation first"
         parts = self._parts(gdir)
-        n = int(_PART_RE.match(parts[-1].name).group(1)) + 1 if parts else 0
+        m = _PART_RE.match(parts[-1].name) if parts else None
+        n = int(m.group(1)) + 1 if m else 0
         self._part = gdir / f"part-{n:05d}.jsonl"
         self._fh = open(self._part, "a", encoding="utf-8")
         self._n_in_part = 0

@@ -232,11 +232,11 @@ def comparison_rows(summary: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]
         any_r = next(iter(by_ctrl.values()))
         row: dict[str, Any] = {"plant": any_r["plant"], **{k: any_r.get(k) for k in okeys}}
         for c in ctrls:
-            r = by_ctrl.get(c)
+            rc = by_ctrl.get(c)
             for n in ("n_runs", "n_ok", "n_diverged", "n_failed"):
-                row[f"{n}[{c}]"] = r[n] if r else 0
+                row[f"{n}[{c}]"] = rc[n] if rc else 0
             for m in COMPARISON_METRICS:
-                row[f"{m}[{c}]"] = r[f"{m}_mean"] if r else math.nan
+                row[f"{m}[{c}]"] = rc[f"{m}_mean"] if rc else math.nan
         rows.append(row)
     return rows
 

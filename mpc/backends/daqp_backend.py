@@ -12,6 +12,8 @@ passes at rounding level on this problem class.
 
 from __future__ import annotations
 
+from typing import Any
+
 import daqp
 import numpy as np
 
@@ -45,7 +47,7 @@ class DAQPBackend:
         self._sense = np.zeros(self._nc, dtype=np.int32)
         self._model: daqp.Model | None = None
 
-    def _setup(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+    def _setup(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> Any:
         m = daqp.Model()
         flag, _ = m.setup(self._H.copy(), np.array(g, float), self._A.copy(),
                           np.array(u, float), np.array(l, float), self._sense.copy())
@@ -54,6 +56,7 @@ class DAQPBackend:
                              f"must be positive definite")
         m.settings = {"primal_tol": _PRIMAL_TOL, "dual_tol": _DUAL_TOL}
         self._model = m
+        return m
 
     def reset(self) -> None:
         """Forget the warm start: the next solve starts from an empty active set."""
@@ -62,8 +65,7 @@ class DAQPBackend:
     def solve(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPSolution:
         m = self._model
         if m is None:
-            self._setup(g, l, u)
-            m = self._model
+            m = self._setup(g, l, u)
         else:
             m.update(f=g, bupper=u, blower=l)     # the vectors only; the LDP form is refreshed
         x, _, flag, info = m.solve()

@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.special import elliprd
 
 __all__ = [
@@ -93,7 +94,7 @@ __all__ = [
 ]
 
 
-def _vec3(value: Sequence[float], name: str) -> np.ndarray:
+def _vec3(value: ArrayLike, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: expected 3 finite numbers, got {value!r}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -213,7 +213,7 @@ class AUVDesign:
         return VehicleGeometry(rigid=rigid, geoms=tuple(geoms), added_mass_wq=lumped_added_mass_wq(geoms),
                                density_kgm3=rho, viscosity=float(viscosity))
 
-    def mjcf_values(self) -> dict[str, object]:
+    def mjcf_values(self) -> dict[str, Any]:
         """Every MJCF number this design sets, keyed by element/attribute (see
         :func:`~auvsim.plant.calibration.mjcf_edit.apply_design`)."""
         rho = 1025.0

@@ -10,7 +10,7 @@ the best is kept and parameters that end on a bound are reported as such.  Used 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy import optimize
@@ -136,13 +136,14 @@ def fit_least_squares(model_entries, params: Sequence[FitParameter], target: np.
     for _ in range(max(0, n_starts - 1)):
         starts.append(rng.uniform(0.02, 0.98, len(names)))
 
-    best = None
+    best: tuple[float, Any] | None = None
     for u0 in starts:
         sol = optimize.least_squares(resid, u0, bounds=(0.0, 1.0), loss=loss, x_scale=1.0,
                                      xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=4000)
         c = 0.5 * float(np.sum(resid(sol.x) ** 2))
         if best is None or c < best[0]:
             best = (c, sol)
+    assert best is not None  # starts holds x0 (or the centre) at least
     cost, sol = best
     values = to_values(sol.x)
     at_bound = {}

@@ -207,7 +207,7 @@ def _fits(cfg: CalibrationStudyConfig, A13: np.ndarray, B13: np.ndarray
     speed = cfg.speed_mps
     sd = cfg.start_design
     base = AUVDesign(length_m=sd.length_m, diameter_m=sd.diameter_m, plane_thickness_ratio=sd.plane_thickness_ratio)
-    common = {"base": base, "n_starts": cfg.starts, "seed": cfg.seed, "pole_weight": cfg.pole_weight}
+    common: dict[str, Any] = {"base": base, "n_starts": cfg.starts, "seed": cfg.seed, "pole_weight": cfg.pole_weight}
     cal = calibrate(A13, B13, speed, io_weight=cfg.io_weight, **common)
     alternatives = {
         "equal entry weights, no frequency response": calibrate(A13, B13, speed, weighting="equal",
