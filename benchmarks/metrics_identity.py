@@ -165,7 +165,8 @@ def compare(a_dir: Path, b_dir: Path, rtol: float = 0.0) -> int:
             print(f"differs: {k}: {str(va)[:60]} != {str(vb)[:60]}")
     n_arrays = sum(isinstance(v, np.ndarray) for v in a.values())
     print(f"{len(a)} values ({n_arrays} arrays) in {a_dir}, {len(b)} in {b_dir}: "
-          f"{len(differ)} differ{f' by more than rtol {rtol:g}' if rtol else ''}, {len(only_a)} only in the first, {len(only_b)} only in the second")
+          f"{len(differ)} differ{f' by more than rtol {rtol:g}' if rtol else ''}, "
+          f"{len(only_a)} only in the first, {len(only_b)} only in the second")
     return 0 if not (differ or only_a or only_b) else 1
 
 
@@ -176,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--compare", type=Path, nargs=2, metavar=("DIR_A", "DIR_B"), help="compare two such folders")
     ap.add_argument("--quick", action="store_true", help="20 s depth-change runs instead of 60 s")
     ap.add_argument("--rtol", type=float, default=0.0,
-                    help="with --compare: floats within this relative tolerance count as equal (default 0: bit for bit)")
+                    help="with --compare: floats within this relative tolerance count as equal "
+                         "(default 0: bit for bit)")
     args = ap.parse_args(argv)
     if args.compare:
         return compare(*args.compare, rtol=args.rtol)

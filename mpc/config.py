@@ -54,6 +54,8 @@ from typing import Any, Mapping, Union
 import numpy as np
 
 from .schema import INTERNAL, ConfigError, check_keys, check_table, fail, label, rule, settings, validate
+import os
+import tomllib
 
 __all__ = ["MPCConfig", "ESTIMATORS", "BACKEND_NAMES", "SLACK_WEIGHT_RULES", "load_controller_configs"]
 
@@ -270,7 +272,7 @@ class MPCConfig:
         if "Ts" not in d:
             raise fail(ConfigError, source, "Ts", "required setting missing")
         # "default" spells the toolbox default (None) in a file, where None cannot be written.
-        kwargs = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
+        kwargs: dict[str, Any] = {k: None if k in _DEFAULTABLE and v == "default" else v for k, v in d.items()}
         return cls(**kwargs, source=source)
 
 
@@ -375,8 +377,6 @@ def load_controller_configs(path: str, text: str | None = None) -> dict[str, MPC
 def _read_controller_tables(path: str, text: str | None, seen: tuple[str, ...]
                             ) -> tuple[dict[str, Any], dict[str, Any]]:
     """([mpc], [constraints]) of a controller file, its ``base`` chain merged in."""
-    import os
-    import tomllib
 
     try:
         if text is None:
@@ -388,7 +388,8 @@ def _read_controller_tables(path: str, text: str | None, seen: tuple[str, ...]
         raise fail(ConfigError, path, "", f"not valid TOML ({exc})") from None
     check_keys(doc, ("mpc", "constraints", "base"), path, what="table ([mpc], [constraints] and an optional "
                                                               "base = \"file.toml\")")
-    mpc_t, cons_t = {}, {}
+    mpc_t: dict[str, Any] = {}
+    cons_t: dict[str, Any] = {}
     if "base" in doc:
         if not isinstance(doc["base"], str):
             raise fail(ConfigError, path, "base", f"expected a file name, got {doc['base']!r}")

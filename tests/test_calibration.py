@@ -15,6 +15,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR  # noqa: E402
 from auvsim.plant import frames  # noqa: E402
 from auvsim.plant.calibration import (  # noqa: E402
     ENTRY_NAMES,
@@ -350,7 +351,7 @@ def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> No
     from auvsim.plant.linearization_study import ComparisonConfig
     from auvsim.config.scenario import ScenarioError
 
-    configs = Path(__file__).resolve().parents[1] / "experiments" / "configs"
+    configs = CONFIG_DIR
     cal = load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml",
                              {"--starts": 3, "--skip-offnominal": False},
                              {"--starts": "starts", "--skip-offnominal": "offnominal"})
@@ -379,13 +380,13 @@ def test_scripts_refuse_bad_options_in_one_line_before_any_work(tmp_path) -> Non
     import subprocess
     import sys
 
-    root = Path(__file__).resolve().parents[1]
     env = dict(os.environ, MUJOCO_GL="disable")
     for script, argv, needle in (
             ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: starts: expected"),
-            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"], "--depth 0.5: depth_m: expected"),
+            ("compare_linearization.py", ["--out", str(tmp_path / "cmp"), "--depth", "0.5"],
+             "--depth 0.5: depth_m: expected"),
             ("derive_default_vehicle.py", ["--speed", "-1"], "--speed -1.0: speed_mps: expected")):
-        r = subprocess.run([sys.executable, str(root / "experiments" / script), *argv], capture_output=True,
+        r = subprocess.run([sys.executable, str(EXPERIMENTS_DIR / script), *argv], capture_output=True,
                            text=True, timeout=120, env=env)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2, (script, r.stderr)

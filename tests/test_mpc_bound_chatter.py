@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from auvsim.paths import CONFIG_DIR
 from mpc import MPC, AnalyticMPC, load_controller_configs, paper_model
 from mpc.simulate import depth_step_reference, simulate_linear
 
-CONFIGS = Path(__file__).resolve().parents[1] / "experiments" / "configs"
+CONFIGS = CONFIG_DIR
 MODEL = paper_model()
 
 

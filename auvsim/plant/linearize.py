@@ -49,7 +49,10 @@ import mujoco
 import numpy as np
 from scipy import linalg
 
+from scipy import signal
+
 from auvsim.plant.state import STATE_NAMES
+from mpc.model import LinearModel
 
 __all__ = [
     "continuous_from_discrete",
@@ -253,7 +256,6 @@ class VehicleLinearization:
 
     def linear_model(self, outputs: Sequence[str] = ("z", "theta")):
         """The model as an :class:`mpc.model.LinearModel` (continuous)."""
-        from mpc.model import LinearModel
 
         outputs = tuple(outputs)
         C = np.zeros((len(outputs), 4))
@@ -610,7 +612,6 @@ def summarize(A: np.ndarray, B: np.ndarray) -> ModelSummary:
     Args:
         A: (4, 4) state matrix for [theta, w, q, z], 1/s; B: (4,) or (4, 1) for delta.
     """
-    from scipy import signal
 
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(4, 1)

@@ -28,7 +28,8 @@ import mujoco
 import numpy as np
 
 from auvsim.plant import frames
-from auvsim.plant.drawing import Shape, VehicleDrawing
+from auvsim.plant.linearize import linearize_vehicle
+from auvsim.plant.drawing import Shape, ShapeKind, VehicleDrawing
 from auvsim.plant.physics import VehiclePhysics, n_sub_steps
 from auvsim.plant.state import MarineState
 from auvsim.plant.plants import LinearPlant
@@ -140,12 +141,10 @@ def linearized_plant(scenario: Scenario) -> LinearPlant:
 @functools.lru_cache(maxsize=32)
 def _cached_linearization(variant: VehicleVariant, speed_mps: float, depth_m: float,
                           name: str = DEFAULT_VEHICLE):
-    from auvsim.plant.linearize import linearize_vehicle
-
     return linearize_vehicle(_cached_vehicle(variant, name), speed_mps, depth_m)
 
 
-_GEOM_KIND = {
+_GEOM_KIND: dict[int, ShapeKind] = {
     int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
     int(mujoco.mjtGeom.mjGEOM_BOX): "box",
     int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
@@ -191,16 +190,20 @@ def vehicle_drawing(name: str = DEFAULT_VEHICLE) -> VehicleDrawing:
         elif kind in ("capsule", "cylinder"):
             half = (size[0], size[0], size[1])
         else:
-            half = tuple(size[:3])
+            half = (size[0], size[1], size[2])
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        c_frd = frames.vec_mj_to_ned(p_B)  # FRD = S v_B, the same half turn
+        q_frd = frames.quat_mj_to_ned(q_B)
+        rgba = m.geom_rgba[g]
         shapes.append(Shape(
-            name=name, kind=kind, half_sizes=tuple(float(h) for h in half),
-            center_m=tuple(float(c) for c in frames.vec_mj_to_ned(p_B)),  # FRD = S v_B, the same half turn
-            quat_wxyz=tuple(float(c) for c in frames.quat_mj_to_ned(q_B)),
-            rgba=tuple(float(c) for c in m.geom_rgba[g]),
+            name=name, kind=kind, half_sizes=(float(half[0]), float(half[1]), float(half[2])),
+            center_m=(float(c_frd[0]), float(c_frd[1]), float(c_frd[2])),
+            quat_wxyz=(float(q_frd[0]), float(q_frd[1]), float(q_frd[2]), float(q_frd[3])),
+            rgba=(float(rgba[0]), float(rgba[1]), float(rgba[2]), float(rgba[3])),
             parent="plane" if body == plane_body else "body",
         ))
     hinge_B = R_root.T @ (d.xanchor[hinge] - p_root)
     axis_B = R_root.T @ d.xaxis[hinge]
-    return VehicleDrawing(shapes=tuple(shapes), hinge_m=tuple(float(c) for c in frames.vec_mj_to_ned(hinge_B)),
-                          hinge_axis=tuple(float(c) for c in frames.vec_mj_to_ned(axis_B)))
+    h, a = frames.vec_mj_to_ned(hinge_B), frames.vec_mj_to_ned(axis_B)
+    return VehicleDrawing(shapes=tuple(shapes), hinge_m=(float(h[0]), float(h[1]), float(h[2])),
+                          hinge_axis=(float(a[0]), float(a[1]), float(a[2])))

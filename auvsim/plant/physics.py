@@ -174,7 +174,7 @@ class VehiclePhysics(engine.Physics):
     def _bind(self, vehicle, speed_mps: float, c0: np.ndarray | None) -> None:
         self.vehicle = vehicle
         self.speed_mps = float(speed_mps)
-        self.failure = None
+        self.failure: Exception | None = None
         self._c0 = np.zeros(3) if c0 is None else np.asarray(c0, dtype=float)
         self._current = self._c0.copy()
         self._accel = np.zeros(3)

@@ -47,7 +47,7 @@ def fit_figure(cal, alternative, default_feats, target, path: Path) -> None:
     for k, (lab, f) in enumerate(series):
         ratio = np.asarray(f) / target
         bars = ax.bar(x + (k - 1) * wdt, np.log10(np.abs(ratio)), wdt, label=lab)
-        for bar, r in zip(bars, ratio):
+        for bar, r in zip(bars, ratio, strict=False):
             if r < 0:
                 bar.set_hatch("//")
                 bar.set_edgecolor("k")
@@ -120,7 +120,8 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("")
     L.append(f"Design: L = {d.length_m:.3f} m, D = {d.diameter_m:.3f} m, mass {1025 * d.volume_m3():.1f} kg, "
              f"BG = {d.bg_m * 1000:.1f} mm, plane halves {2 * d.plane_semichord_m:.3f} m chord x "
-             f"{d.plane_semispan_m:.3f} m semi-span (total area {2 * np.pi * d.plane_semichord_m * d.plane_semispan_m:.4f} m^2) "
+             f"{d.plane_semispan_m:.3f} m semi-span "
+             f"(total area {2 * np.pi * d.plane_semichord_m * d.plane_semispan_m:.4f} m^2) "
              f"at x = {d.hinge_x_m:.3f} m; thruster range 0-{round(sizing['thrust_max_N'], -1):g} N, "
              f"servo x{sizing['servo_scale']:.3g} (kp, kv, armature).")
     L.append("")
@@ -129,10 +130,10 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("| feature | eq. 13 | fit (analytic) | MuJoCo (calibrated) | ratio MuJoCo / eq. 13 | "
              "log-ratio residual | equal-weight fit | REMUS baseline |")
     L.append("|---|---|---|---|---|---|---|---|")
-    for k, n in enumerate(FEATURE_NAMES):
-        L.append(f"| {n} | {target[k]:.4g} | {cal.fit.entries_fit[k]:.4g} | {feats_mj[k]:.4g} | "
-                 f"{feats_mj[k] / target[k]:.3g} | {cal.fit.residuals[k]:+.3f} | "
-                 f"{cal0.fit.entries_fit[k]:.4g} | {default_feats[k]:.4g} |")
+    for i, n in enumerate(FEATURE_NAMES):
+        L.append(f"| {n} | {target[i]:.4g} | {cal.fit.entries_fit[i]:.4g} | {feats_mj[i]:.4g} | "
+                 f"{feats_mj[i] / target[i]:.3g} | {cal.fit.residuals[i]:+.3f} | "
+                 f"{cal0.fit.entries_fit[i]:.4g} | {default_feats[i]:.4g} |")
     L.append("")
     L.append(f"Cost 0.5 sum r^2: default fit {cal.fit.cost:.3f}, equal-weight fit {cal0.fit.cost:.3f} "
              f"(its own measure), RMS log-ratio mismatch of the calibrated MuJoCo vehicle "
@@ -149,12 +150,16 @@ def calibration_report(s: CalibrationStudy) -> str:
     L.append("")
     L.append("Frequency response of the fit against eq. 13 (ln of the gain ratio / phase difference in deg) at "
              "0.2, 0.5, 1, 2, 5 rad/s: theta/delta " +
-             ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[0].real, cal.io_log_ratio[0].imag)) +
-             "; z/delta " + ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag)) + ".")
+             ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}" for g, p in zip(cal.io_log_ratio[0].real,
+                                                                        cal.io_log_ratio[0].imag, strict=False)) +
+             "; z/delta " + ", ".join(f"{g:+.2f}/{np.degrees(p):+.0f}"
+                                      for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag, strict=False))
+             + ".")
     L.append("")
     L.append("## Other weightings")
     L.append("")
-    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio | theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
+    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio "
+             "| theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
     L.append("|---|---|---|---|---|---|---|")
     for name, c in {**alternatives, "default (this calibration)": cal}.items():
         L.append(f"| {name} | {c.design.length_m:.3g} | {c.design.diameter_m:.3g} | "
@@ -182,8 +187,8 @@ def calibration_report(s: CalibrationStudy) -> str:
     for k in need:
         L.append(f"| {k} | {need[k]:.4g} | {have[k]:.4g} |")
     L.append("")
-    for k, v in s.demands.items():
-        L.append(f"- {k}: " + ", ".join(f"{a} {b:.4g}" for a, b in v.items()))
+    for name, demand in s.demands.items():
+        L.append(f"- {name}: " + ", ".join(f"{a} {b:.4g}" for a, b in demand.items()))
     if off is not None:
         L.append("")
         L.append("## Off-nominal mismatch of the calibrated MuJoCo vehicle")
@@ -211,7 +216,8 @@ def calibration_report(s: CalibrationStudy) -> str:
             L.append(row(f"pitch {r['pitch_deg']:+g} deg", r))
         for r in off["buoyancy"]:
             if "error" in r:
-                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W | no trim: {r['error']} | | | | | |")
+                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W "
+                         f"| no trim: {r['error']} | | | | | |")
             else:
                 L.append(row(f"net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W", r))
         L.append("")

@@ -475,7 +475,7 @@ class Recorder:
         if properties:
             values = {k: str(v) for k, v in properties.items() if v is not None}
             for r in self._streams:
-                r.send_property("run", rr.AnyValues(**values))
+                r.send_property("run", rr.AnyValues(**values))  # type: ignore[arg-type]  # rerun's **kwargs: mypy matches them to drop_untyped_nones
         self._bounds: dict[str, Bounds] = {}
         self._drawing: dict[str, VehicleDrawing | None] = {}
         self._index: dict[str, int] = {p: i for i, p in enumerate(self.prefixes)}
@@ -497,10 +497,12 @@ class Recorder:
             return
         if live.kind == "connect":
             url = live.url or "rerun+http://127.0.0.1:9876/proxy"
-            u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1).replace("rerun://", "http://", 1))
+            u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1)
+                         .replace("rerun://", "http://", 1))
             host, port = u.hostname or "127.0.0.1", u.port or 9876
             if not _reachable(host, port):
-                self._warn(f"--connect: no Rerun server answers at {url}; the run is recorded to {self.path.name} in the run folder only")
+                self._warn(f"--connect: no Rerun server answers at {url}; "
+                           f"the run is recorded to {self.path.name} in the run folder only")
                 return
             stream.connect_grpc(url, default_blueprint=self._bp)
             self.url, self.live = url, stream
@@ -509,7 +511,8 @@ class Recorder:
         if live.kind == "spawn" and sys.platform.startswith("linux") and not (
                 os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             self._warn(f"no display (DISPLAY and WAYLAND_DISPLAY unset): no Rerun viewer is spawned; the run is "
-                       f"recorded to {self.path.name} in the run folder (use --headless to silence this, --serve for the web viewer)")
+                       f"recorded to {self.path.name} in the run folder "
+                       f"(use --headless to silence this, --serve for the web viewer)")
             return
         grpc = free_port()
         args = ["--bind", "127.0.0.1", "--port", str(grpc)]
@@ -530,7 +533,8 @@ class Recorder:
                 [rerun_executable(), *args], stdout=subprocess.DEVNULL, stderr=log, env=env,
                 preexec_fn=_die_with_parent if live.kind == "serve" else None)
         except OSError as exc:
-            self._warn(f"the Rerun viewer could not start ({exc.strerror}); the run is recorded to {self.path.name} in the run folder only")
+            self._warn(f"the Rerun viewer could not start ({exc.strerror}); "
+                       f"the run is recorded to {self.path.name} in the run folder only")
             return
         ready = self._wait_listening([grpc] + ([web] if web else []), timeout_s=15.0)
         if ready:  # a viewer listens before it opens its window, and may fail then
@@ -545,7 +549,8 @@ class Recorder:
             if "Address already in use" in text or "address in use" in text.lower():
                 reason = f"port {grpc if web is None else f'{grpc} or {web}'} on 127.0.0.1 is busy"
             self._stop_process()
-            self._warn(f"the Rerun {what} could not start ({reason}); the run is recorded to {self.path.name} in the run folder only")
+            self._warn(f"the Rerun {what} could not start ({reason}); "
+                       f"the run is recorded to {self.path.name} in the run folder only")
             return
         self.url = f"rerun+http://127.0.0.1:{grpc}/proxy"
         if web is not None:
@@ -643,10 +648,11 @@ class Recorder:
         self._warn(f"live Rerun stream lost ({_last_error_line(str(exc))}); recording to {self.path} only")
         live, self.live = self.live, None
         self._streams = [self.rec]
-        try:
-            live.disconnect()
-        except Exception:
-            pass
+        if live is not None:
+            try:
+                live.disconnect()
+            except Exception:
+                pass
 
     def close(self) -> None:
         """Flush (with timeouts) and close the sinks: writes the file footer."""
@@ -705,7 +711,8 @@ class Recorder:
         self._log("track_view", rr.Transform3D(scale=[1.0, 1.0, float(self.track_exaggeration)]), static=True)
         self._log("track_view", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
 
-    def log_static(self, drawing: VehicleDrawing | None, bounds: Bounds, prefix: str = "", index: int | None = None) -> None:
+    def log_static(self, drawing: VehicleDrawing | None, bounds: Bounds, prefix: str = "",
+                   index: int | None = None) -> None:
         """Vehicle shapes and series styles of one run (comparison runs lighter and thinner)."""
         index = self._index.get(prefix, 0) if index is None else index
         if prefix not in self._index:
@@ -736,16 +743,17 @@ class Recorder:
                     start = center - half_len * axis
                     self._log(path, rr.Capsules3D(lengths=[2 * half_len], radii=[radius], translations=[start],
                                                   quaternions=[_quat_z_to(axis)], colors=[color]), static=True)
-            self._log(f"{prefix}world/vehicle/body/stern_plane", rr.Transform3D(translation=drawing.hinge_m), static=True)
+            self._log(f"{prefix}world/vehicle/body/stern_plane", rr.Transform3D(translation=drawing.hinge_m),
+                      static=True)
         suffix = f" ({label})" if len(self.prefixes) > 1 else ""
         main_width, comp_width = 2.5, 1.2
-        for path, (name, color) in SERIES.items():
+        for path, (name, series_color) in SERIES.items():
             if index > 0 and path.endswith(_MAIN_ONLY):
                 continue
             bound = path.endswith(("/min", "/max"))
             width = 1.0 if bound else (main_width if index == 0 else comp_width)
             visible = not path.endswith("/measured")  # noisy measurements: off by default, one click on
-            self._log(f"{prefix}{path}", rr.SeriesLines(names=name + suffix, colors=[_shade(color, index)],
+            self._log(f"{prefix}{path}", rr.SeriesLines(names=name + suffix, colors=[_shade(series_color, index)],
                                                          widths=width, visible_series=[visible]), static=True)
         self._bounds[prefix] = bounds
         self._drawing[prefix] = drawing
@@ -831,7 +839,8 @@ class Recorder:
             axis = np.asarray(drawing.hinge_axis, dtype=float)
             half = 0.5 * s["delta_rad"]
             qp = np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])  # xyzw
-            self._cols(f"{prefix}world/vehicle/body/stern_plane/deflection", times, rr.Transform3D.columns(quaternion=qp))
+            self._cols(f"{prefix}world/vehicle/body/stern_plane/deflection", times,
+                       rr.Transform3D.columns(quaternion=qp))
         ref_center = np.column_stack([pos[:, 0], pos[:, 1], s["reference_depth_m"]])
         self._cols(f"{prefix}world/reference", times,
                    rr.Boxes3D.columns(centers=ref_center, half_sizes=np.tile([15.0, 15.0, 0.01], (n, 1)),
@@ -859,13 +868,17 @@ class Recorder:
         pos = result.position_ned_m[np.all(np.isfinite(result.position_ned_m), axis=1)]
         self._log(f"{prefix}world/track", rr.LineStrips3D([pos], colors=[color], labels=[label]), static=True)
         root = f"track_view/{prefix.rstrip('/') or 'main'}"
-        self._log(f"{root}/path", rr.LineStrips3D([pos], colors=[color], labels=[f"{label} (depth x{self.track_exaggeration})"],
-                                                   radii=[rr.components.Radius.ui_points(2.0 if index == 0 else 1.2)]),
+        # Radius.ui_points is typed ArrayLike in rerun, LineStrips3D's radii narrower: ignores below are for that.
+        path_radius = [rr.components.Radius.ui_points(2.0 if index == 0 else 1.2)]
+        self._log(f"{root}/path", rr.LineStrips3D([pos], colors=[color],
+                                                  labels=[f"{label} (depth x{self.track_exaggeration})"],
+                                                  radii=path_radius),  # type: ignore[arg-type]
                   static=True)
         if index == 0:
             ref = np.column_stack([pos[:, 0], pos[:, 1], result.signals["reference_depth_m"][: len(pos)]])
+            thin = [rr.components.Radius.ui_points(1.0)]
             self._log("track_view/reference", rr.LineStrips3D([ref], colors=[[214, 39, 40]], labels=["reference r"],
-                                                              radii=[rr.components.Radius.ui_points(1.0)]), static=True)
+                                                              radii=thin), static=True)  # type: ignore[arg-type]
             self._log("track_view/surface", rr.LineStrips3D([[[pos[0, 0], 0.0, 0.0], [pos[-1, 0], 0.0, 0.0]]],
                                                             colors=[[90, 160, 220]], labels=["surface"]), static=True)
 

@@ -87,7 +87,7 @@ def save_arrays(path: Path | str, result: RunResult) -> Path:
     """The run's arrays as a compressed .npz (for analysis and tests), with ``Ts_s`` (the
     sample time, s), ``output_names``, ``units`` (a JSON object: array name -> unit) and
     ``status_names`` (JSON: status code -> name). :func:`auvsim.results.runs.load_run` reads it back."""
-    arrays = {f"signal_{k}": v for k, v in result.signals.items()}
+    arrays: dict[str, Any] = {f"signal_{k}": v for k, v in result.signals.items()}
     arrays.update(position_ned_m=result.position_ned_m, quat_nb_wxyz=result.quat_nb_wxyz, y_pred=result.y_pred,
                   x_est=result.x_est, d_est=result.d_est, innovation=result.innovation)
     units = {k: ARRAY_UNITS.get(k.removeprefix("signal_"), "") for k in arrays}
@@ -137,8 +137,11 @@ def summary_table(columns: Mapping[str, Mapping[str, Any]], bounds: Bounds, wind
         cells = [(_cell(m.get(key), fmt) if key else fn(m)) for m in columns.values()]
         for other in names[1:]:
             a, b = columns[names[0]].get(key) if key else None, columns[other].get(key) if key else None
-            cells.append(format(a - b, "+" + fmt) if diff and isinstance(a, (int, float)) and isinstance(b, (int, float))
-                         and math.isfinite(a) and math.isfinite(b) else "")
+            if (diff and isinstance(a, (int, float)) and isinstance(b, (int, float))
+                    and math.isfinite(a) and math.isfinite(b)):
+                cells.append(format(a - b, "+" + fmt))
+            else:
+                cells.append("")
         rows.append((label, cells))
 
     add("samples", "n_samples", fmt="d")
@@ -163,10 +166,10 @@ def summary_table(columns: Mapping[str, Mapping[str, Any]], bounds: Bounds, wind
     width = max(len(r[0]) for r in rows) + 2
     colw = [max([len(h) + 2] + [len(cells[i]) + 2 for _, cells in rows]) for i, h in enumerate(header)]
     rows_out = []
-    head = ["".ljust(width)] + [n.rjust(w) for n, w in zip(header, colw)]
+    head = ["".ljust(width)] + [n.rjust(w) for n, w in zip(header, colw, strict=False)]
     rows_out.append("".join(head))
     for label, cells in rows:
-        rows_out.append(label.ljust(width) + "".join(c.rjust(w) for c, w in zip(cells, colw)))
+        rows_out.append(label.ljust(width) + "".join(c.rjust(w) for c, w in zip(cells, colw, strict=False)))
     if window_s is not None:
         rows_out.append(f"(all columns on the same window: 0 to {window_s:.1f} s)")
     if model_error:
@@ -181,7 +184,8 @@ def _count_pct(count: Any, n: Any) -> str:
     return f"{int(count)} ({100.0 * count / n:.1f} %)"
 
 
-def config_record(scenario: Scenario, controllers: Mapping[str, MPCConfig | Any], extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def config_record(scenario: Scenario, controllers: Mapping[str, MPCConfig | Any],
+                  extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The resolved configuration of a run: scenario and every controller's settings."""
     rec: dict[str, Any] = {"scenario": scenario.to_dict()}
     rec["controllers"] = {

@@ -114,7 +114,9 @@ class RunResult:
 
 def _status_code(status: Any) -> int:
     """A stable integer for a status enum member: its position in the enum's definition."""
-    return list(type(status)).index(status)
+    enum_type: Any = type(status)
+    members: list[Any] = list(enum_type)
+    return members.index(status)
 
 
 def run_closed_loop(
@@ -222,10 +224,12 @@ def run_closed_loop(
             raise
         error = failed(task.stage, 0, exc)
     if error is None:
+        assert task.sample is not None  # made by the episode's start
         controller.reset(u_prev=np.array([task.sample.state.delta]))
         u_prev = float(task.sample.state.delta)
     for k in range(N) if error is None else range(0):
         sample = task.sample
+        assert sample is not None  # made by every step's observation
         s = sample.state
         current = sample.current_ned_mps
         z_meas, theta_meas = sample.depth_meas_m, sample.pitch_meas_rad

@@ -91,6 +91,7 @@ class PredictionModel:
         Ts = float(controller.Ts)
         if model.Ad is None or model.Ts != Ts:
             model = model.discretize(Ts)
+        assert model.Ad is not None  # discretised above
         nx = model.Ad.shape[0]
         return cls(Ad=np.asarray(model.Ad), Bd=np.asarray(model.Bd), C=np.asarray(model.C),
                    Bvd=np.asarray(model.Bvd) if model.Bvd is not None else np.zeros((nx, 0)))

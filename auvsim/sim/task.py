@@ -181,7 +181,8 @@ class DepthTask(control.Task):
             raise ScenarioError(f"{self.scenario.source}: {exc}") from None
         self._water = WaterMotion(self.scenario.disturbance, self.Ts, water_rng)
         p = self.scenario.plant
-        x0 = np.array([p.initial_pitch_rad, 0.0, 0.0, self.scenario.reference.initial_depth_m + p.initial_depth_offset_m])
+        z0 = self.scenario.reference.initial_depth_m + p.initial_depth_offset_m
+        x0 = np.array([p.initial_pitch_rad, 0.0, 0.0, z0])
         physics.start(x0, 0.0, self._water.peek(0.0, np.array([0.0, 0.0, x0[3]])))
         self._k = 0
         self.termination = None
@@ -199,6 +200,7 @@ class DepthTask(control.Task):
         lim = self.delta_limit_rad
         delta = lim if delta > lim else (-lim if delta < -lim else delta)
         s = self.sample
+        assert s is not None  # made by the last observation
         e = (s.state.z - self.reference_depth_m[self._k]) / self.depth_scale_m
         self._reward = -min(e * e + (self.input_penalty * delta) ** 2, 1.0) / self.n_samples
         physics.set_inputs(delta, s.current_ned_mps, s.accel_ned_mps2)
