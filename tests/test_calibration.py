@@ -8,7 +8,6 @@ synthetic target (round trip).
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 
 import mujoco  # noqa: E402
