@@ -87,6 +87,7 @@ def closed_loop_matrices(ctrl: _Base) -> tuple[np.ndarray, np.ndarray, np.ndarra
     if ctrl.config.estimator == "full_state":
         Xf[:, :nx] = np.eye(nx)
     else:
+        assert isinstance(est, KalmanEstimator)
         Xf[:, nx:nx + nxa] = np.eye(nxa) - est.M @ est.Ca
         Xf[:, :nx] = est.M @ m.C
     # w = Wx X + Wr r (measured disturbance 0; the constant entry only shifts the slack).
@@ -102,9 +103,10 @@ def closed_loop_matrices(ctrl: _Base) -> tuple[np.ndarray, np.ndarray, np.ndarra
     Ur = gain @ Wr
     Acl = np.zeros((n, n))
     Bcl = np.zeros((n, ny))
-    Acl[:nx, :nx] = m.Ad
-    Acl[:nx] += m.Bd @ Ux
-    Bcl[:nx] = m.Bd @ Ur
+    Ad, Bd, _ = m.discrete
+    Acl[:nx, :nx] = Ad
+    Acl[:nx] += Bd @ Ux
+    Bcl[:nx] = Bd @ Ur
     Acl[nx:nx + nxa] = est.Aa @ Xf + est.Ba @ Ux
     Bcl[nx:nx + nxa] = est.Ba @ Ur
     Acl[nx + nxa:] = Ux
@@ -153,12 +155,13 @@ def review(ctrl: "_Base | LinearModel", config: MPCConfig | None = None,
     if isinstance(ctrl, LinearModel):
         if config is None:
             raise ValueError("config: needed when reviewing a model")
+        model = ctrl
         try:
-            ctrl = AnalyticMPC(ctrl, config)
+            ctrl = AnalyticMPC(model, config)
         except ValueError as exc:
             if "Hessian" not in str(exc):
                 raise
-            return _review_singular(ctrl, config, str(exc))
+            return _review_singular(model, config, str(exc))
     cfg = ctrl.config
     Acl, Bcl, Ccl = closed_loop_matrices(ctrl)
     poles = np.linalg.eigvals(Acl)

@@ -333,6 +333,10 @@ class _PlannedStep(ControlStep):
     read (one mat-vec, then kept). Immutable like ControlStep; pickles as a ControlStep."""
 
     __slots__ = ("_r", "_l", "_plan", "_m")
+    _r: np.ndarray              # private copy of the controller's record buffer
+    _l: _RecordLayout
+    _plan: np.ndarray | None    # [y_pred; u_pred] flattened, None until first read
+    _m: tuple                   # the scalar fields, in the order of the properties below
 
     epsilon = property(lambda s: s._m[0])
     status = property(lambda s: s._m[1])
@@ -416,7 +420,6 @@ class MPC(_Base):
         if backend is not None and not isinstance(backend, str):
             raise ValueError(f"backend: must be a backend name, got {backend!r}")
         self.backend = name
-        self._primary = None
         super().__init__(model, config)
         qp = self.qp
         nglu = qp.nz + 2 * qp.nc
@@ -466,7 +469,7 @@ class MPC(_Base):
 
     def _reset_solver(self) -> None:
         # Fresh solver state: a run after reset() is bit-identical to a run on a new controller.
-        if self._primary is not None:
+        if hasattr(self, "_primary"):             # not yet built during _Base.__init__
             self._primary.reset()
             for fb in self._fallbacks:
                 fb.reset()
@@ -550,11 +553,11 @@ class MPC(_Base):
                 z[0] = c
             self._s[-1] = up + c
             return
-        dmin, dmax, umin, umax = self._hard0
-        up = self._w[self._w_u]
+        dlo, dhi, ulo, uhi = self._hard0
+        upv = self._w[self._w_u]
         du = z[: self.nu]
-        du[:] = np.minimum(np.maximum(up + np.minimum(np.maximum(du, dmin), dmax), umin), umax) - up
-        np.add(up, du, out=self._u_prev)
+        du[:] = np.minimum(np.maximum(upv + np.minimum(np.maximum(du, dlo), dhi), ulo), uhi) - upv
+        np.add(upv, du, out=self._u_prev)
 
     def last_qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(H, g, l, u) of the last QP (constraint matrix ``self.qp.A``; "none" = +-1e30),

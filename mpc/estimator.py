@@ -75,7 +75,7 @@ def augment_output_disturbances(model: LinearModel, Ad: np.ndarray | None = None
         an integrator, in order. An output whose integrator would destroy observability of
         the augmented model is skipped.
     """
-    Ad = model.Ad if Ad is None else Ad
+    Ad = model.discrete[0] if Ad is None else Ad
     C = model.C if C is None else C
     nx, ny = Ad.shape[0], model.ny
     chosen: list[int] = []
@@ -136,8 +136,9 @@ class KalmanEstimator:
         self.E, self.channels = E, channels
         self.nx, self.nd, self.nxa = nx, nd, nx + nd
         self.Aa = np.block([[A1, np.zeros((nx + ni, no))], [np.zeros((no, nx + ni)), np.eye(no)]])
-        self.Ba = np.vstack([model.Bd, np.zeros((nd, nu))])
-        self.Bva = np.vstack([model.Bvd, np.zeros((nd, nv))])
+        _, Bd, Bvd = model.discrete
+        self.Ba = np.vstack([Bd, np.zeros((nd, nu))])
+        self.Bva = np.vstack([Bvd, np.zeros((nd, nv))])
         self.Ca = np.hstack([C1, E])
         sd = np.asarray(disturbance_std, float)[list(channels)] if no else np.zeros(0)
         sd = np.concatenate([sdu[list(self.input_channels)], sd])
@@ -232,7 +233,8 @@ class FullStateEstimator:
         self.nxa = model.nx
         self.E = np.zeros((model.ny, 0))
         self.channels: tuple[int, ...] = ()
-        self.Aa, self.Ba, self.Bva, self.Ca = model.Ad, model.Bd, model.Bvd, model.C
+        self.Aa, self.Ba, self.Bva = model.discrete
+        self.Ca = model.C
         self._C = np.asarray(model.C)
 
     @property

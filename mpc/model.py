@@ -147,6 +147,13 @@ class LinearModel:
     def is_discrete(self) -> bool:
         return self.Ts is not None
 
+    @property
+    def discrete(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Ad, Bd, Bvd) of a discrete model; ValueError for a continuous-only one."""
+        if self.Ad is None or self.Bd is None or self.Bvd is None:
+            raise ValueError("model: continuous-only (no Ts); call discretize(Ts) first")
+        return self.Ad, self.Bd, self.Bvd
+
     def discretize(self, Ts: float) -> "LinearModel":
         """Return a copy carrying the ZOH discretisation at sample time ``Ts`` (s)."""
         return LinearModel(

@@ -247,6 +247,12 @@ class ManeuveringParams:
             raise ValueError("ManeuveringParams: stations_x_m and stations_c_kg_per_m2 differ in length")
 
 
+def _no_maneuvering(*_: object) -> tuple[float, float, float, float, float, float]:
+    """Stands in for the manoeuvring wrench when there is no manoeuvring model; never called
+    (the wrench loop tests ``man`` first)."""
+    raise AssertionError("no manoeuvring model")
+
+
 def _maneuvering_wrench_fn(mp: ManeuveringParams):
     """The reference (Python) manoeuvring wrench: ``f(u, v, w, p, q, r, qpos) -> (X..N)``.
 
@@ -423,7 +429,8 @@ class HydroTerms:
         self.a13, self.a15 = float(M[1, 3]), float(M[1, 5])
         self.a33, self.a35, self.a55 = float(M[3, 3]), float(M[3, 5]), float(M[5, 5])
         self.a44 = float(M[4, 4])
-        self._wind = [tuple(float(x) for x in m.opt.wind)]
+        w = m.opt.wind
+        self._wind: list[tuple[float, float, float]] = [(float(w[0]), float(w[1]), float(w[2]))]
         gmag = math.sqrt(sum(float(x) ** 2 for x in m.opt.gravity))
         self._rho = float(m.opt.density) if params.density_kg_m3 is None else float(params.density_kg_m3)
         self._buoy = [self._rho * gmag * params.volume_m3]
@@ -452,7 +459,8 @@ class HydroTerms:
         """Re-read ``m.opt.wind``, ``m.opt.gravity`` and the density (cached for speed);
         call after editing them.  ``Vehicle.set_current`` does."""
         m = self.m
-        self._wind[0] = tuple(float(x) for x in m.opt.wind)
+        w = m.opt.wind
+        self._wind[0] = (float(w[0]), float(w[1]), float(w[2]))
         gmag = math.sqrt(sum(float(x) ** 2 for x in m.opt.gravity))
         if self.p.density_kg_m3 is None:
             self._rho = float(m.opt.density)
@@ -485,16 +493,16 @@ class HydroTerms:
             raise ValueError("d.M rows 0..5 are not contiguous")
         blk_np = d.M[s0:s0 + 21]
         blk = memoryview(blk_np)
-        qf = memoryview(d.qfrc_passive[0:6])
+        qf: memoryview[float] = memoryview(d.qfrc_passive[0:6])
         last: list = [None]
         wind, buoy = self._wind, self._buoy
-        ext = memoryview(self.ext)
+        ext: memoryview[float] = memoryview(self.ext.data)  # .data: numpy types ndarray as a Buffer on 3.12+ only
         AM = (self.a00, self.a02, self.a22, self.a11, self.a04, self.a24,
               self.a13, self.a15, self.a33, self.a35, self.a55, self.a44)
         am_on, b_on = p.added_mass_on, p.buoyancy_on
         mp = p.maneuvering
         man = mp is not None
-        wrench = _maneuvering_wrench_fn(mp) if man else None
+        wrench = _maneuvering_wrench_fn(mp) if mp is not None else _no_maneuvering
         r_hull = p.hull_radius_m
         factorM = mujoco.mj_factorM
         sub = submerged_fraction
@@ -1024,7 +1032,7 @@ class NativeStepper:
                  servo_act: int, band: float) -> None:
         api = _mujoco_c_api()
         m = terms.m
-        self._keep = []  # numpy views whose memory the context points into
+        self._keep: list[np.ndarray] = []  # numpy views whose memory the context points into
 
         def ptr(a: np.ndarray) -> int:
             if not (a.flags.c_contiguous and a.dtype == np.float64):
@@ -1062,11 +1070,11 @@ class NativeStepper:
         c.man = int(mp is not None)
         if mp is not None:
             self._mA = np.ascontiguousarray(np.asarray(mp.M_A_frd, dtype=float).ravel())
-            self._tint = np.ascontiguousarray(np.array([t[:3] for t in mp.terms] or [[0, 0, 0]],
+            self._tint = np.ascontiguousarray(np.array([t[:3] for t in mp.terms] or [(0, 0, 0)],
                                                        dtype=np.int32).ravel())
             self._tcoef = np.ascontiguousarray(np.array([t[3] for t in mp.terms] or [0.0], dtype=float))
             self._st = np.ascontiguousarray(np.array(list(zip(mp.stations_x_m, mp.stations_c_kg_per_m2, strict=False))
-                                                     or [[0.0, 0.0]], dtype=float).ravel())
+                                                     or [(0.0, 0.0)], dtype=float).ravel())
             self._fin = np.ascontiguousarray(np.array(
                 [[f.x_m, f.y_m, f.z_m, 1.0 if f.vertical else 0.0, f.half_rho_S_kg_per_m,
                   f.lift_slope_per_rad, f.stall_rad, f.induced_drag_factor, f.drag_coefficient,

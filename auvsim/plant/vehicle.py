@@ -339,9 +339,10 @@ class Vehicle:
         if self._volume <= 0.0:
             raise ValueError(f"net buoyancy {net} N gives a non-positive displaced volume")
         size = m.geom_size[self._hull]
-        self._semi_axes = tuple(float(s) for s in size)
+        self._semi_axes = (float(size[0]), float(size[1]), float(size[2]))
         if self._maneuvering:
             hm = self._hydro_model
+            assert hm is not None and hm.added_mass_frd is not None  # a maneuvering model has M_A
             self._M_A_B = frames.mat6_mj_to_frd(hm.added_mass_frd * self._variant.added_mass_scale)
             mparams = self._maneuvering_params(m, hm, rho)
         else:
@@ -382,8 +383,8 @@ class Vehicle:
         self._badqacc = 0
         self._reset_depth = 10.0
         # cached views (the MjData buffers never move)
-        self._ctrl = memoryview(self._d.ctrl)
-        self._actv = memoryview(self._d.act)
+        self._ctrl: memoryview[float] = memoryview(self._d.ctrl)
+        self._actv: memoryview[float] = memoryview(self._d.act)
         self._qpos = self._d.qpos
         self._qvel = self._d.qvel
         # Propulsion (auvsim/plant/propulsion.py): propeller + motor + speed hold, advanced once per
@@ -441,6 +442,7 @@ class Vehicle:
                                   drag_coefficient=f.drag_coefficient * var.drag_scale / gain
                                   if gain > 0.0 else 0.0,
                                   hinge_qpos_adr=adr, hinge_gain=1.0))
+        assert hm.added_mass_frd is not None  # a maneuvering model has M_A
         return ManeuveringParams(M_A_frd=hm.added_mass_frd * var.added_mass_scale,
                                  terms=tuple(terms), stations_x_m=xs,
                                  stations_c_kg_per_m2=tuple(c * var.drag_scale for c in cs),
@@ -712,7 +714,10 @@ class Vehicle:
     @property
     def propeller_rpm(self) -> float:
         """Propeller shaft speed (rev/min); nan while the propeller is not flying."""
-        return 60.0 * self._prop_unit.n_rps if self._prop_on else float("nan")
+        if not self._prop_on:
+            return float("nan")
+        assert self._prop_unit is not None  # flying implies a unit
+        return 60.0 * self._prop_unit.n_rps
 
     @property
     def nominal_speed_mps(self) -> float:
@@ -822,7 +827,8 @@ class Vehicle:
             self._hydro.set_water_inertia_wrench(np.zeros(6))
         else:
             self._wi_active = True
-            self._wind_ramp = tuple(float(x) for x in frames.vec_ned_to_mj(a))
+            r = frames.vec_ned_to_mj(a)
+            self._wind_ramp = (float(r[0]), float(r[1]), float(r[2]))
         if self._native is not None:
             self._native.set_wind_ramp(self._wind_ramp)
 
@@ -843,7 +849,8 @@ class Vehicle:
         self._current_ned = c.copy()
         self._current_tuple = (float(c[0]), float(c[1]), float(c[2]))
         self._m.opt.wind[:] = frames.vec_ned_to_mj(c)
-        self._current_tuple_mj = tuple(float(x) for x in self._m.opt.wind)
+        w = self._m.opt.wind
+        self._current_tuple_mj = (float(w[0]), float(w[1]), float(w[2]))
         self._hydro.refresh()
         if self._native is not None:
             self._native.refresh()
@@ -860,6 +867,7 @@ class Vehicle:
         t0 = d.time
         if n > 0:
             if self._prop_on:  # speed hold, motor and propeller over this interval
+                assert self._prop_unit is not None  # flying implies a unit
                 X, K = self._prop_unit.interval(self._surge_rel(), n * float(m.opt.timestep))
                 self._hydro.set_propulsion(X, K)
             if self._wi_active:
@@ -903,9 +911,10 @@ class Vehicle:
                     wind[:] = (w0, w1, w2)
                     wcache[0] = (w0, w1, w2)
         if ramp is not None:  # the current now (NED), for the marine state and the kernels
-            self._hydro._wind[0] = tuple(float(x) for x in m.opt.wind)
-            self._current_ned = frames.vec_mj_to_ned(m.opt.wind)
-            self._current_tuple = tuple(float(x) for x in self._current_ned)
+            w = m.opt.wind
+            self._hydro._wind[0] = (float(w[0]), float(w[1]), float(w[2]))
+            c = self._current_ned = frames.vec_mj_to_ned(w)
+            self._current_tuple = (float(c[0]), float(c[1]), float(c[2]))
             self._current_tuple_mj = self._hydro._wind[0]
         self._check(t0, int(n))
 

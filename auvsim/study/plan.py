@@ -204,8 +204,10 @@ class Distribution:
         """The values at probabilities ``u`` in [0, 1) (inverse CDF), as plain Python values."""
         u = np.asarray(u, dtype=float)
         if self.kind == "uniform":
+            assert self.low is not None and self.high is not None  # required by the loader
             return [float(v) for v in self.low + u * (self.high - self.low)]
         if self.kind == "normal":
+            assert self.mean is not None and self.std is not None  # required by the loader
 
             if self.low is None and self.high is None:
                 v = norm.ppf(u, loc=self.mean, scale=self.std)
@@ -591,13 +593,13 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
                                "expected a number (required for a normal distribution), got none")
             mean = _number(spec["mean"], source, f"{pk}.mean")
             std = _number(spec["std"], source, f"{pk}.std", 0.0, lo_open=True)
-            lo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
-            hi = _number(spec["high"], source, f"{pk}.high") if "high" in spec else None
-            if lo is not None and hi is not None and not hi > lo:
-                raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
-            d = Distribution(k, "normal", low=lo, high=hi, mean=mean, std=std)
+            nlo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
+            nhi = _number(spec["high"], source, f"{pk}.high") if "high" in spec else None
+            if nlo is not None and nhi is not None and not nhi > nlo:
+                raise _err(source, f"{pk}.high", f"expected a number > low = {nlo}, got {nhi}")
+            d = Distribution(k, "normal", low=nlo, high=nhi, mean=mean, std=std)
             # An untruncated normal reaches any value; probe 6 sigma (p ~ 1e-9 beyond).
-            probes = [lo if lo is not None else mean - 6 * std, hi if hi is not None else mean + 6 * std]
+            probes = [nlo if nlo is not None else mean - 6 * std, nhi if nhi is not None else mean + 6 * std]
         else:
             _check_keys(spec, ("distribution", "values"), source, pk)
             vals = spec.get("values")
@@ -1014,11 +1016,11 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
             canon = tuple(sorted(draw.items()))
             # an AB_i row keeps its A row's noise (the noise is not one of the swapped columns)
             seed_draw = row if block.startswith("AB") else i
-            seeds = [noise_seed(mc.seed, seed_draw, r) for r in range(mc.repeats)]
+            mc_seeds = [noise_seed(mc.seed, seed_draw, r) for r in range(mc.repeats)]
             tag = f"monte_carlo/{i}" if block in ("A", "B") else f"saltelli/{block}/{row}"
             if mc.method == "saltelli" and block in ("A", "B"):
-                add(study.plants, study.controllers, canon, f"saltelli/{block}/{row}", seeds)
-            add(study.plants, study.controllers, canon, tag, seeds)
+                add(study.plants, study.controllers, canon, f"saltelli/{block}/{row}", mc_seeds)
+            add(study.plants, study.controllers, canon, tag, mc_seeds)
     if study.attribution is not None:
         a = study.attribution
         ctrls = a.controllers or study.controllers

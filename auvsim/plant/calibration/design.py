@@ -187,14 +187,16 @@ class AUVDesign:
         mA_h, IA_h = ellipsoid_virtual_inertia((a, b, b))
         mA_p, IA_p = ellipsoid_virtual_inertia((c_p, s_p, t_p))
         mA_f, IA_f = ellipsoid_virtual_inertia((c_p, t_p, s_p))
-        geoms = [FluidEllipsoid("hull", (a, b, b), (0.0, 0.0, 0.0), coefs["hull"], rho * mA_h, rho * IA_h)]
+        vec = np.array                    # FluidEllipsoid's fields are arrays (it copies them)
+        geoms = [FluidEllipsoid("hull", vec((a, b, b)), vec((0.0, 0.0, 0.0)), vec(coefs["hull"]),
+                                rho * mA_h, rho * IA_h)]
         for name, z in (("fin_top", -y_p), ("fin_bottom", y_p)):
-            geoms.append(FluidEllipsoid(name, (c_p, t_p, s_p), (x_p, 0.0, z), coefs["fin"],
+            geoms.append(FluidEllipsoid(name, vec((c_p, t_p, s_p)), vec((x_p, 0.0, z)), vec(coefs["fin"]),
                                         rho * mA_f, rho * IA_f))
-        hinge = (self.hinge_x_m, 0.0, 0.0)
+        hinge = vec((self.hinge_x_m, 0.0, 0.0))
         # hinge about MuJoCo body +y = FRD -y (auvsim.plant.frames): plane_sign = -1
         for name, y in (("plane_port", -y_p), ("plane_stbd", y_p)):
-            geoms.append(FluidEllipsoid(name, (c_p, s_p, t_p), (x_p, y, 0.0), coefs["plane"],
+            geoms.append(FluidEllipsoid(name, vec((c_p, s_p, t_p)), vec((x_p, y, 0.0)), vec(coefs["plane"]),
                                         rho * mA_p, rho * IA_p, plane_sign=-1, hinge_position_m=hinge))
         m_tot = rho * self.volume_m3()
         m_pl = 2.0 * self.plane_half_mass_kg()
