@@ -47,6 +47,7 @@ The measured disturbance ``v_preview`` is ignored: the baseline has no feed-forw
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping
@@ -155,8 +156,10 @@ class CascadedPID:
     ``step`` returns a :class:`~mpc.types.ControlStep` with ``status =
     QPStatus.UNCONSTRAINED`` meaning "no QP was solved" (the law is explicit), ``epsilon = 0``,
     ``y_pred`` a (1, ny) array of NaN (no prediction), ``x_est`` NaN (nx,), ``d_est`` empty
-    and ``innovation`` zeros. ``n_active`` counts the limits in force at that sample (pitch
-    command, plane angle, plane rate). A non-finite measurement holds the last input and
+    and ``innovation`` zeros (these four read-only, shared by every record of the controller;
+    the record is a lean ControlStep subclass that compares and pickles as one). ``n_active``
+    counts the limits in force at that sample (pitch command, plane angle, plane rate). A
+    non-finite measurement holds the last input and
     reports ``QPStatus.FALLBACK_HOLD``.
     """
 
@@ -182,6 +185,7 @@ class CascadedPID:
         # Filter coefficients of the dirty derivatives: y_f[k] = a y_f[k-1] + (1 - a) raw[k].
         self._a_z = math.exp(-config.Ts / config.depth_rate_filter_s) if config.depth_rate_filter_s > 0 else 0.0
         self._a_q = math.exp(-config.Ts / config.pitch_rate_filter_s) if config.pitch_rate_filter_s > 0 else 0.0
+        self._const = self._constants()
         self.reset()
 
     @classmethod
@@ -275,20 +279,62 @@ class CascadedPID:
     # ------------------------------------------------------------------ helpers
     def _record(self, u: float, du: float, status: QPStatus, n_active: int, t0: float,
                 held: bool = False) -> ControlStep:
+        rec = _new(_PIDStep)
+        _set(rec, "_m", (u, du, status, held, int(n_active), time.perf_counter() - t0))
+        _set(rec, "_c", self._const)
+        _set(rec, "_up", None)
+        return rec
+
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """The record's arrays that never change (read-only, shared by every record):
+        y_pred NaN (p, ny), x_est NaN (nx,), d_est (0,), innovation zeros (ny,); and p."""
         p = self.config.p
-        return ControlStep(
-            u=np.array([u]),
-            du=np.array([du]),
-            epsilon=0.0,
-            status=status,
-            iterations=0,
-            solve_time_s=0.0,
-            y_pred=np.full((p, self._ny), np.nan),
-            u_pred=np.full((p, 1), u),
-            x_est=np.full(self._nx, np.nan),
-            d_est=np.zeros(0),
-            innovation=np.zeros(self._ny),
-            held=held,
-            n_active=int(n_active),
-            step_time_s=time.perf_counter() - t0,
-        )
+        arrays = (np.full((p, self._ny), np.nan), np.full(self._nx, np.nan), np.zeros(0), np.zeros(self._ny))
+        for a in arrays:
+            a.flags.writeable = False
+        return (*arrays, p)
+
+
+_new = object.__new__
+_set = object.__setattr__  # ControlStep is frozen: records are filled once, in _record
+
+
+class _PIDStep(ControlStep):
+    """The PID's ControlStep: the same fields, its scalars kept as numbers and its arrays made
+    on read (u, du, u_pred: fresh each read; u_pred kept after the first) or shared read-only
+    constants (y_pred, x_est, d_est, innovation never change). Immutable like ControlStep;
+    pickles as a ControlStep."""
+
+    __slots__ = ("_m", "_c", "_up")
+    _m: tuple[Any, ...]  # (u, du, status, held, n_active, step_time_s)
+    _c: tuple[Any, ...]  # CascadedPID._constants()
+    _up: np.ndarray | None  # u_pred once read
+
+    epsilon = property(lambda s: 0.0)
+    status = property(lambda s: s._m[2])
+    iterations = property(lambda s: 0)
+    solve_time_s = property(lambda s: 0.0)
+    held = property(lambda s: s._m[3])
+    n_active = property(lambda s: s._m[4])
+    step_time_s = property(lambda s: s._m[5])
+    solver_status = property(lambda s: 0)
+    polish_status = property(lambda s: 0)
+    kkt_residual = property(lambda s: 0.0)
+
+    u = property(lambda s: np.array((s._m[0],)))
+    du = property(lambda s: np.array((s._m[1],)))
+    y_pred = property(lambda s: s._c[0])
+    x_est = property(lambda s: s._c[1])
+    d_est = property(lambda s: s._c[2])
+    innovation = property(lambda s: s._c[3])
+
+    @property
+    def u_pred(self) -> np.ndarray:
+        up = self._up
+        if up is None:
+            up = np.full((self._c[4], 1), self._m[0])
+            _set(self, "_up", up)
+        return up
+
+    def __reduce__(self):
+        return ControlStep, tuple(getattr(self, f.name) for f in dataclasses.fields(ControlStep))

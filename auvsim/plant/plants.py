@@ -23,7 +23,9 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from auvsim.plant import frames
-from auvsim.plant.state import Q, THETA, W, Z, MarineState  # noqa: F401  (the indices, for callers)
+from auvsim.plant.state import Q, THETA, W, Z, MarineState, make_state  # noqa: F401  (the indices, for callers)
+
+_NAN = float("nan")  # MarineState's thrust and rpm without propulsion
 
 
 class Plant(Protocol):
@@ -151,15 +153,10 @@ class LinearPlant:
 
     def state(self) -> MarineState:
         x = self._xi[:4] + self.x_op  # x_op[Z] = 0: depth is absolute
-        return MarineState(
-            t=self._t,
-            theta=float(x[THETA]),
-            w=float(x[W]),
-            q=float(x[Q]),
-            z=float(x[Z]),
-            delta=float(self._xi[4]) + self.delta_op,
-            u=self.speed_mps,
-            position_ned_m=np.array([self._north, self._east, x[Z]]),
-            quat_nb_wxyz=pitch_quaternion_wxyz(float(x[THETA])),
-            delta_cmd=self._cmd,
-        )
+        theta = float(x[THETA])
+        # make_state: MarineState(t, theta, w, q, z, delta, u, position, quat, delta_cmd,
+        # thrust_N, propeller_rpm, v, phi, psi, p, r), the fast way (one record a sample)
+        return make_state(self._t, theta, float(x[W]), float(x[Q]), float(x[Z]),
+                          float(self._xi[4]) + self.delta_op, self.speed_mps,
+                          np.array([self._north, self._east, x[Z]]), pitch_quaternion_wxyz(theta),
+                          self._cmd, _NAN, _NAN, 0.0, 0.0, 0.0, 0.0, 0.0)

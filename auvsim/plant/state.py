@@ -6,7 +6,9 @@ the dm_control task and the metrics read only it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -58,3 +60,30 @@ class MarineState:
     def x(self) -> np.ndarray:
         """(4,) marine state [theta, w, q, z] (order :data:`STATE_NAMES`)."""
         return np.array([self.theta, self.w, self.q, self.z])
+
+
+_T = TypeVar("_T")
+
+
+def positional_maker(cls: type[_T]) -> Callable[..., _T]:
+    """A fast constructor of the frozen slots dataclass ``cls``: ``make(v1, ..., vn)`` takes a
+    value for every field, in field order, and fills the slots directly (no ``__init__``, no
+    defaults, no checks): about a third of the cost of ``cls(...)`` in the per-sample loop.
+    The record is the same as ``cls(v1, ..., vn)`` (equal, immutable)."""
+    setters = tuple(getattr(cls, f.name).__set__ for f in fields(cls))  # type: ignore[arg-type]
+    new = object.__new__
+
+    def make(*values: Any) -> _T:
+        if len(values) != len(setters):
+            raise TypeError(f"{cls.__name__}: expected {len(setters)} values, got {len(values)}")
+        rec = new(cls)
+        for put, value in zip(setters, values, strict=True):
+            put(rec, value)
+        return rec
+
+    return make
+
+
+#: ``make_state(t, theta, w, q, z, delta, u, position_ned_m, quat_nb_wxyz, delta_cmd, thrust_N,
+#: propeller_rpm, v, phi, psi, p, r)``: a :class:`MarineState`, every field given, in order.
+make_state = positional_maker(MarineState)

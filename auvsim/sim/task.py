@@ -49,7 +49,7 @@ from dm_env import specs
 
 from auvsim.plant.disturbance import WaterMotion
 from auvsim.plant.physics import MarinePhysics, n_sub_steps
-from auvsim.plant.state import MarineState
+from auvsim.plant.state import MarineState, positional_maker
 from mpc.schema import whole_multiple
 from auvsim.config.scenario import ReferenceSpec, Scenario, ScenarioError
 from auvsim.plant.sensors import SensorSuite
@@ -106,6 +106,9 @@ class Sample:
     pitch_meas_rad: float
     pitch_rate_meas_rad_s: float
     heave_meas_mps: float
+
+
+_make_sample = positional_maker(Sample)  # Sample(k, state, ...), the fast way (one a sample)
 
 
 class DepthTask(control.Task):
@@ -235,7 +238,7 @@ class DepthTask(control.Task):
         accel = self._water.acceleration(t, s.position_ned_m)
         self.stage = "sensors"
         z, th, q, w = self._sensors.measure(s.z, s.theta, s.q, s.w)
-        self.sample = Sample(k, s, current, accel, z, th, q, w)
+        self.sample = _make_sample(k, s, current, accel, z, th, q, w)
         self._state = None
         m = np.array((z, th, q, w))  # one fresh array a sample; the observation's entries view it
         self._obs = {"depth_m": m[0:1], "pitch_rad": m[1:2], "pitch_rate_rad_s": m[2:3], "heave_mps": m[3:4],
