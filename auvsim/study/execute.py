@@ -442,8 +442,9 @@ class DaskExecutor:
                     except VersionMismatch:
                         raise
                     except KilledWorker as exc:
-                        if len(b) > 1:  # which run killed it? fly each alone
-                            queue.extendleft((([s], attempt + 1) for s in reversed(b)))
+                        if len(b) > 1:  # which run killed it? fly each alone; the death of a batch
+                            # blames none of its runs, so the split does not spend an attempt
+                            queue.extendleft((([s], attempt) for s in reversed(b)))
                         elif attempt < self.max_attempts:
                             queue.appendleft((b, attempt + 1))
                         else:
