@@ -56,10 +56,10 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
+from auvsim.paths import CONTROLLER_TOML  # noqa: E402
 from mpc import MPC, AnalyticMPC, load_controller_configs, paper_model  # noqa: E402
 from mpc.simulate import depth_step_reference, simulate_linear  # noqa: E402
 
-CONTROLLER_TOML = ROOT / "experiments" / "configs" / "controller.toml"
 DEPTHS = {"step10": 10.0, "step30": 30.0}
 KINDS = ("daqp", "osqp", "dense", "analytic")
 

@@ -39,9 +39,11 @@ from pathlib import Path
 
 
 REPO = Path(__file__).resolve().parents[1]
-BASE = REPO / "experiments" / "configs" / "studies" / "scenario_default_vehicle.toml"
-MC_STUDY = REPO / "experiments" / "configs" / "studies" / "monte_carlo.toml"
 sys.path.insert(0, str(REPO))
+from auvsim.paths import STUDY_CONFIG_DIR  # noqa: E402
+
+BASE = STUDY_CONFIG_DIR / "scenario_default_vehicle.toml"
+MC_STUDY = STUDY_CONFIG_DIR / "monte_carlo.toml"
 
 
 def _bias_study(folder: Path, plant: str, runs: int, duration: float, controllers: list[str]) -> Path:

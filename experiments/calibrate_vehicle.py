@@ -22,7 +22,9 @@ import sys
 from pathlib import Path
 
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "calibrate_vehicle.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_CONFIG = CONFIG_DIR / "calibrate_vehicle.toml"
 
 #: option -> key of the configuration file
 OPTION_KEYS = {"--starts": "starts", "--seed": "seed", "--pole-weight": "pole_weight",

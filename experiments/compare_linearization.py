@@ -23,7 +23,9 @@ import sys
 from pathlib import Path
 
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "compare_linearization.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_CONFIG = CONFIG_DIR / "compare_linearization.toml"
 
 #: option -> key of the configuration file
 OPTION_KEYS = {"--speed": "speed_mps", "--depth": "depth_m", "--vehicle": "vehicle", "--scene": "scene",

@@ -16,7 +16,9 @@ from __future__ import annotations
 from pathlib import Path
 
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "derive_default_vehicle.toml"
+from auvsim.paths import CONFIG_DIR  # noqa: E402
+
+DEFAULT_CONFIG = CONFIG_DIR / "derive_default_vehicle.toml"
 
 
 def main(argv: list[str] | None = None) -> int:
