@@ -227,12 +227,103 @@ def blueprint(
         ),
         row_shares=[3, 2],
     )
-    # Rerun's blueprint has no time-cursor field (rerun.io/docs, "Control playback"; 0.46's
-    # TimePanel has no play state either), so the first manoeuvre's time is in the "About"
-    # tab. A viewer-URL ``#when=time@10s`` fragment, on the data URL or on the page URL, did
-    # not move the web viewer's cursor (rerun-sdk 0.46.1, headless Chromium).
+    # Rerun's blueprint has no time-cursor field (rerun.io/docs, "Control playback": "The time
+    # panel blueprint has no field for the position of the time cursor"), so the cursor is
+    # placed through the viewer's control API (place_cursor: a viewer the run streams to,
+    # and experiments/view_run.py for a recording opened later); the first manoeuvre's time
+    # is also in the "About" tab. A ``#when=time@10s`` fragment on a file's URL is ignored
+    # (rerun 0.47 applies it to server dataset segments only; checked with rr.Viewer).
     time_panel = rrb.TimePanel(timeline=TIMELINE)
     return rrb.Blueprint(rrb.Horizontal(side, plots, column_shares=[2, 3]), time_panel, collapse_panels=True)
+
+
+def place_cursor(viewer_url: str, time_s: float) -> str | None:
+    """Put the time cursor of the viewer at ``viewer_url`` at ``time_s`` on the run's
+    timeline, paused (Rerun's viewer control, ``rr.Viewer``, rerun-sdk >= 0.47).
+
+    The blueprint cannot do this (its time panel has no cursor field), so a viewer this
+    project spawns or connects to gets it at the end of the run, and
+    ``experiments/view_run.py`` does it for a recording opened later. Returns None when
+    done, else the reason in a few words (no viewer answers there, an older rerun-sdk).
+    """
+    viewer_cls = getattr(rr, "Viewer", None)
+    if viewer_cls is None:
+        return f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)"
+    try:
+        viewer_cls.connect(viewer_url).set_time(TIMELINE, duration=float(time_s), play_state="paused")
+    except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+        if "Unimplemented" in str(exc):  # a Rerun server, not a viewer
+            return f"{viewer_url} is a Rerun server, not a viewer; experiments/view_run.py places it"
+        return f"no viewer control at {viewer_url}: {_last_error_line(str(exc))}"
+    return None
+
+
+class ViewerError(RunFailed):
+    """A Rerun viewer could not be started, reached or driven (one line, for the scripts)."""
+
+
+@dataclass(frozen=True)
+class ViewedRecordings:
+    """What a viewer opened for :func:`view_recordings`: the viewer's URL, the recordings'
+    store ids, and where its time cursor stands (timeline name, seconds) once placed."""
+
+    viewer_url: str
+    store_ids: tuple[str, ...]
+    cursor_timeline: str | None
+    cursor_s: float | None
+
+
+def view_recordings(paths: Sequence[Path], cursor_s: float | None, url: str | None = None,
+                    screenshot: Path | None = None, timeout_s: float = 60.0) -> ViewedRecordings:
+    """Open ``.rrd`` files in a Rerun viewer with the time cursor at ``cursor_s``, paused.
+
+    ``url``: a running viewer (``rerun+http://HOST:PORT/proxy``); without it a viewer is
+    spawned on a free port of 127.0.0.1 (detached, so it outlives the script), or, with
+    ``screenshot``, a headless one that saves a PNG of its whole window and quits. Waits
+    (at most ``timeout_s``) until every file is loaded before placing the cursor.
+    Raises :class:`ViewerError` when no viewer can be started or reached.
+    """
+    viewer_cls = getattr(rr, "Viewer", None)
+    if viewer_cls is None:
+        raise ViewerError(f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)")
+    headless = screenshot is not None and url is None
+    try:
+        if url is not None:
+            viewer = viewer_cls.connect(url)
+        else:
+            port = free_port()
+            viewer = viewer_cls.spawn(headless=headless, port=port, hide_welcome_screen=True,
+                                      detach_process=not headless, executable_path=rerun_executable())
+            url = f"rerun+http://127.0.0.1:{port}/proxy"
+        store_ids = tuple(sid for p in paths for sid in viewer.open(str(Path(p).resolve())).store_ids)
+        state = _wait_loaded(viewer, len(paths), timeout_s)
+        if cursor_s is not None:
+            viewer.set_time(TIMELINE, duration=float(cursor_s), play_state="paused")
+            state = viewer.get_state()
+        if screenshot is not None:
+            time.sleep(2.0)  # the panels draw after the cursor moves; a software rasteriser is slow
+            viewer.save_screenshot(str(screenshot))
+    except (ConnectionError, RuntimeError, TimeoutError, OSError) as exc:
+        raise ViewerError(f"the Rerun viewer {'at ' + url if url else 'could not start'}: "
+                          f"{_last_error_line(str(exc))}") from None
+    finally:
+        if headless and "viewer" in locals():
+            viewer.quit()
+    active = next((r for r in state.recordings if r.store_id == state.active_recording), None)
+    at = None if active is None or active.current_time is None else active.current_time * 1e-9
+    return ViewedRecordings(url, store_ids, None if active is None else active.current_timeline, at)
+
+
+def _wait_loaded(viewer: Any, n_files: int, timeout_s: float) -> Any:
+    """The viewer's state once ``n_files`` recordings are open and none is still loading."""
+    t_end = time.monotonic() + timeout_s
+    while True:
+        state = viewer.get_state()
+        if len(state.recordings) >= n_files and not state.loading:
+            return state
+        if time.monotonic() > t_end:
+            raise TimeoutError(f"{len(state.recordings)} of {n_files} recordings loaded after {timeout_s:g} s")
+        time.sleep(0.2)
 
 
 def web_viewer_url(web_port: int, data_url: str) -> str:
@@ -675,6 +766,10 @@ class Recorder:
             except RuntimeError as exc:
                 self._warn(f"live Rerun stream did not take everything ({_last_error_line(str(exc))}); "
                            f"the full recording is {self.path}")
+            if self._live_kind in ("spawn", "connect") and self.url and self.first_manoeuvre_s is not None:
+                reason = place_cursor(self.url, self.first_manoeuvre_s)
+                if reason is not None:
+                    self._warn(f"the viewer's time cursor stays where it is ({reason})")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 self.live.disconnect()

@@ -138,3 +138,27 @@ def compare_figures(results: Mapping[str, RunResult], out_dir: Path | str) -> li
         plt.close(fig)
         paths.append(out / fname)
     return paths
+
+
+def recording_of(path: Path | str) -> tuple[Path, float | None]:
+    """The ``.rrd`` of a run folder (or the file itself) and the time of the first
+    manoeuvre (s, the first reference step of the run's scenario; None when the run has
+    no step or no readable ``config.toml`` beside the file).
+
+    Raises :class:`auvsim.cli.InputError` naming the path when there is no recording.
+    """
+    p = Path(path)
+    rrd = p if p.suffix == ".rrd" else p / "recording.rrd"
+    if not rrd.is_file():
+        raise InputError(f"{rrd}: no recording (expected a run folder with recording.rrd, or an .rrd file)")
+    config_path = rrd.parent / "config.toml"
+    if not config_path.is_file():
+        return rrd, None
+    table = _read(config_path, "config.toml").get("scenario")
+    if not isinstance(table, Mapping):
+        return rrd, None
+    try:
+        steps = scenario_from_mapping(table, source=f"{config_path} [scenario]").reference.steps
+    except ScenarioError as exc:
+        raise InputError(f"{config_path}: no valid [scenario] table: {exc}") from None
+    return rrd, (float(steps[0][0]) if steps else None)
