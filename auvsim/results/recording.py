@@ -233,7 +233,7 @@ def blueprint(
     # and experiments/view_run.py for a recording opened later); the first manoeuvre's time
     # is also in the "About" tab. A ``#when=time@10s`` fragment on a file's URL is ignored
     # (rerun 0.47 applies it to server dataset segments only; checked with rr.Viewer).
-    time_panel = rrb.TimePanel(timeline=TIMELINE)
+    time_panel = rrb.TimePanel(timeline=TIMELINE, state="collapsed")  # the cursor bar only: room for the plots
     return rrb.Blueprint(rrb.Horizontal(side, plots, column_shares=[2, 3]), time_panel, collapse_panels=True)
 
 
