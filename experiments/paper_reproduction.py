@@ -45,36 +45,6 @@ def bound_kinds(cfg) -> dict[str, str]:
             "theta": kind("y_min_ecr", "y_max_ecr", 1 if np.ndim(cfg.y_min_ecr) else None)}
 
 
-def bound_chatter(constrained, unconstrained, theta_bound: float, t_from: float = 0.0,
-                  margin: float = 0.02) -> dict:
-    """Plane chatter while pitch rides its bound (issue 9's criterion).
-
-    The window: from the first to the last sample at or after ``t_from`` (s) where the
-    constrained run's |theta| >= (1 - margin) * theta_bound (rad). Over it, for both runs:
-    the number of sign changes of the plane rate (moves below 1e-9 rad ignored) and the
-    total variation sum |delta(k+1) - delta(k)| of the plane command (rad); ratios are
-    constrained over unconstrained (the criterion: both <= 1.5).
-    """
-    import numpy as np
-
-    t, th = constrained.signals["t"], constrained.signals["pitch_rad"]
-    idx = np.flatnonzero((t >= t_from) & (np.abs(th) >= (1.0 - margin) * theta_bound))
-    out: dict = {"window_s": None, "n_samples": int(idx.size)}
-    if not idx.size:
-        return out
-    win = slice(int(idx[0]), int(idx[-1]) + 1)
-    out["window_s"] = [float(t[idx[0]]), float(t[idx[-1]])]
-    for name, res in (("constrained", constrained), ("unconstrained", unconstrained)):
-        dd = np.diff(res.signals["delta_cmd_rad"][win])
-        sg = np.sign(dd[np.abs(dd) > 1e-9])
-        out[name] = {"rate_sign_changes": int(np.sum(sg[1:] != sg[:-1])),
-                     "total_variation_rad": float(np.sum(np.abs(dd)))}
-    c, u = out["constrained"], out["unconstrained"]
-    out["sign_change_ratio"] = c["rate_sign_changes"] / max(u["rate_sign_changes"], 1)
-    out["total_variation_ratio"] = c["total_variation_rad"] / max(u["total_variation_rad"], 1e-12)
-    return out
-
-
 def build_parser() -> argparse.ArgumentParser:
     from auvsim.cli import ArgumentParser, add_common_args, positive_float
     from auvsim.results.recording import add_rerun_args
@@ -108,7 +78,7 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
     from auvsim.sim.factories import (apply_options, build_controller, check_duration, controller_bounds,
                                       controller_config, paper_plant, vehicle_drawing)
     from auvsim.sim.streaming import fly
-    from auvsim.results.metrics import run_metrics
+    from auvsim.results.metrics import bound_chatter, run_metrics
     from auvsim.results.plots import paper_figures, prediction_figure
     from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
     from auvsim.config.scenario import load_scenario

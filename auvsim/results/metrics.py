@@ -211,3 +211,31 @@ def run_metrics(result: RunResult, bounds: Bounds | None = None) -> dict[str, An
     metrics.update(prediction_errors(result))
     metrics.update(model_replay_errors(result))
     return metrics
+
+
+def bound_chatter(constrained: RunResult, unconstrained: RunResult, theta_bound: float, t_from: float = 0.0,
+                  margin: float = 0.02) -> dict[str, Any]:
+    """Plane chatter while pitch rides its bound (issue 9's criterion).
+
+    The window: from the first to the last sample at or after ``t_from`` (s) where the
+    constrained run's |theta| >= (1 - margin) * theta_bound (rad). Over it, for both runs:
+    the number of sign changes of the plane rate (moves below 1e-9 rad ignored) and the
+    total variation sum |delta(k+1) - delta(k)| of the plane command (rad); ratios are
+    constrained over unconstrained (the criterion: both <= 1.5).
+    """
+    t, th = constrained.signals["t"], constrained.signals["pitch_rad"]
+    idx = np.flatnonzero((t >= t_from) & (np.abs(th) >= (1.0 - margin) * theta_bound))
+    out: dict = {"window_s": None, "n_samples": int(idx.size)}
+    if not idx.size:
+        return out
+    win = slice(int(idx[0]), int(idx[-1]) + 1)
+    out["window_s"] = [float(t[idx[0]]), float(t[idx[-1]])]
+    for name, res in (("constrained", constrained), ("unconstrained", unconstrained)):
+        dd = np.diff(res.signals["delta_cmd_rad"][win])
+        sg = np.sign(dd[np.abs(dd) > 1e-9])
+        out[name] = {"rate_sign_changes": int(np.sum(sg[1:] != sg[:-1])),
+                     "total_variation_rad": float(np.sum(np.abs(dd)))}
+    c, u = out["constrained"], out["unconstrained"]
+    out["sign_change_ratio"] = c["rate_sign_changes"] / max(u["rate_sign_changes"], 1)
+    out["total_variation_ratio"] = c["total_variation_rad"] / max(u["total_variation_rad"], 1e-12)
+    return out
