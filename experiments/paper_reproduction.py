@@ -58,8 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO, help="scenario TOML")
     ap.add_argument("--controller-config", default=None, metavar="FILE",
                     help="controller file for both variants (scenario key controller.config, e.g. "
-                         "controller_sensor_matched.toml: the estimator told the sensors, no plane chatter "
-                         "on the soft pitch bound)")
+                         "controller_no_bound_chatter.toml: no plane chatter on the soft pitch bound)")
     add_rerun_args(ap)
     add_common_args(ap)
     return ap
