@@ -3,13 +3,13 @@
 Usage::
 
     python benchmarks/bound_chatter_study.py [--config benchmarks/bound_chatter_study.toml]
-        [--only NAME ...] [--seeds 0 1 2] [--json FILE]
+        [--only NAME ...] [--seeds 0 1 2] [--depth-noise-std M] [--json FILE]
 
 Each candidate of the TOML file is a controller file (``config``, in experiments/configs/)
 with settings changed for both variants (``both``, e.g. the estimator, so the comparison
 stays like for like) and for the constrained variant only (``constrained``, the
 formulation). Both variants fly experiments/configs/paper_reproduction.toml (eq. 13 plant,
-0.05 m depth noise) for every seed, and once without depth noise. Printed per candidate
+0.05 m depth noise, or ``--depth-noise-std``) for every seed, and once without depth noise. Printed per candidate
 (seed 0 row, then the other seeds), over the window of issue 9's criterion
 (auvsim.results.metrics.bound_chatter: from the 25 m dive at 200 s, samples with the
 constrained |theta| >= 0.98 x 0.35 rad):
@@ -85,7 +85,7 @@ def _configs(cand: Candidate):
     return unc, con
 
 
-def fly_pair(cand: Candidate, seed: int, noise: bool, cache: dict) -> dict[str, Any]:
+def fly_pair(cand: Candidate, seed: int, noise: bool, cache: dict, noise_std: float | None = None) -> dict[str, Any]:
     """Both variants of ``cand`` on the paper run: the chatter figures and the run's metrics."""
     from auvsim.config.scenario import load_scenario
     from auvsim.paths import CONFIG_DIR
@@ -95,11 +95,11 @@ def fly_pair(cand: Candidate, seed: int, noise: bool, cache: dict) -> dict[str, 
     from mpc import MPC, AnalyticMPC, paper_model
 
     scenario = load_scenario(CONFIG_DIR / "paper_reproduction.toml")
-    if not noise:
-        scenario = scenario.with_values({"sensors.depth.noise_std": 0.0})
+    if not noise or noise_std is not None:
+        scenario = scenario.with_values({"sensors.depth.noise_std": noise_std if noise else 0.0})
     unc_cfg, con_cfg = _configs(cand)
     model = paper_model(outputs=("z", "theta"))
-    key = (unc_cfg, seed, noise)
+    key = (unc_cfg, seed, noise, noise_std)
     if key not in cache:
         cache[key] = run_closed_loop(scenario, paper_plant(), AnalyticMPC(model, unc_cfg), seed)
     unc = cache[key]
@@ -132,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="study TOML (candidates, seeds)")
     ap.add_argument("--only", nargs="*", default=None, help="candidate names to fly (default all)")
     ap.add_argument("--seeds", nargs="*", type=int, default=None, help="seeds (default the file's)")
+    ap.add_argument("--depth-noise-std", type=float, default=None,
+                    help="depth sensor noise std, m (default the scenario's 0.05)")
     ap.add_argument("--json", type=Path, default=None, help="write every figure here")
     args = ap.parse_args(argv)
     seeds, cands = load_candidates(args.config)
@@ -141,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         cands = [c for c in cands if c.name in args.only]
     cache: dict = {}
     rows = []
-    hdr = (f"{'candidate':44s} {'seed':>4s} {'sc c/u':>7s} {'sc x':>5s} {'TV c/u rad':>13s} {'TV x':>5s} "
+    hdr = (f"{'candidate':58s} {'seed':>4s} {'sc c/u':>7s} {'sc x':>5s} {'TV c/u rad':>13s} {'TV x':>5s} "
            f"{'max|th|':>7s} {'n>0.35':>6s} {'IAE':>6s} {'IAE<200':>7s} {'nf sc':>6s} {'nf TVx':>6s}")
     print(hdr)
     for cand in cands:
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         fails = {"sc": 0, "tv": 0, "both": 0}
         per_seed = []
         for k, seed in enumerate(seeds):
-            f = fly_pair(cand, seed, True, cache)
+            f = fly_pair(cand, seed, True, cache, args.depth_noise_std)
             per_seed.append(f)
             bad_sc, bad_tv = f["sc_x"] > LIMIT, f["tv_x"] > LIMIT
             fails["sc"] += bad_sc
@@ -157,11 +159,11 @@ def main(argv: list[str] | None = None) -> int:
             fails["both"] += bad_sc or bad_tv
             name = cand.name if k == 0 else ""
             nf_txt = (f"{nf['sc'][0]:>2d}/{nf['sc'][1]:<3d} {nf['tv_x']:6.2f}" if k == 0 else "")
-            print(f"{name:44.44s} {seed:4d} {f['sc'][0]:>3d}/{f['sc'][1]:<3d} {f['sc_x']:5.2f} "
+            print(f"{name:58.58s} {seed:4d} {f['sc'][0]:>3d}/{f['sc'][1]:<3d} {f['sc_x']:5.2f} "
                   f"{f['tv'][0]:6.3f}/{f['tv'][1]:<6.3f} {f['tv_x']:5.2f} {f['max_theta']:7.3f} {f['n_over']:6d} "
                   f"{f['iae']:6.1f} {f['iae_pre']:7.2f} {nf_txt}" + (f"  ERROR {f['error']}" if f["error"] else ""),
                   flush=True)
-        print(f"{'':44s} fails over {len(seeds)} seeds: sign changes {fails['sc']}, TV {fails['tv']}, "
+        print(f"{'':58s} fails over {len(seeds)} seeds: sign changes {fails['sc']}, TV {fails['tv']}, "
               f"either {fails['both']}", flush=True)
         rows.append({"name": cand.name, "config": cand.config, "both": cand.both, "constrained": cand.constrained,
                      "seeds": seeds, "noisy": per_seed, "noise_free": nf, "fails": fails})
