@@ -92,7 +92,7 @@ import tempfile
 import warnings
 import weakref
 from array import array
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -180,6 +180,20 @@ def submerged_fraction(depth_m: float, radius_m: float) -> float:
     return (math.acos(-c) + c * math.sqrt(1.0 - c * c)) / math.pi
 
 
+def _level_circle(radius_m: float):
+    """The free surface without hull sections, in :func:`auvsim.plant.hydrostatics.surface_kernel`'s
+    form ``f(R9, z_o, buoy) -> (frac, fz, 0, 0, 0)``: the level circle of radius ``radius_m``
+    at o (:func:`submerged_fraction`), buoyancy ``buoy * frac`` at o, the attitude unused."""
+    sub = submerged_fraction
+
+    def surface(R9: Sequence[float], z_o: float, buoy: float) -> tuple[float, float, float, float, float]:
+        depth = -z_o  # frames.depth_from_mj_z, inlined
+        frac = 1.0 if depth >= radius_m else sub(depth, radius_m)
+        fzb = buoy if depth >= radius_m else buoy * frac
+        return frac, fzb, 0.0, 0.0, 0.0
+
+    return surface
+
 
 # ---------------------------------------------------------------------------------------
 # The manoeuvring-coefficient model (Fossen 2021 ch. 6-8; Prestero 2001 ch. 3): one wrench
@@ -253,6 +267,65 @@ def _no_maneuvering(*_: object) -> tuple[float, float, float, float, float, floa
     raise AssertionError("no manoeuvring model")
 
 
+def _added_mass_coriolis(A: list[float], u: float, v: float, w: float, p: float, q: float, r: float,
+                         ) -> list[float]:
+    """-C_A(nu_r) nu_r of the added mass, [X..N] (Fossen 2021 ch. 6, [P; H] = M_A nu_r):
+    ``-[omega x P; omega x H + v x P]``; ``A`` is M_A (6, 6) row-major."""
+    nu = (u, v, w, p, q, r)
+    PH = []
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc += A[i * 6 + j] * nu[j]
+        PH.append(acc)
+    P0, P1, P2, H0, H1, H2 = PH
+    return [-(q * P2 - r * P1), -(r * P0 - p * P2), -(p * P1 - q * P0),
+            -((q * H2 - r * H1) + (v * P2 - w * P1)),
+            -((r * H0 - p * H2) + (w * P0 - u * P2)),
+            -((p * H1 - q * H0) + (u * P1 - v * P0))]
+
+
+_sqrt, _atan2, _sin, _fabs = math.sqrt, math.atan2, math.sin, math.fabs
+
+
+def _add_fin_forces(t: list[float], fins: list[tuple], u: float, v: float, w: float, p: float, q: float,
+                    r: float, qpos) -> None:
+    """Add every lifting surface's force and moment about o to ``t`` [X..N]: the local
+    velocity v_r + omega x r_f, the incidence less the hinge angle, C_L linear to stall then
+    as sin(2 alpha), C_D = C_D0 + k C_L^2, lift and drag of 1/2 rho S |v| v."""
+    sqrt, atan2, sin, fabs = _sqrt, _atan2, _sin, _fabs
+    for (xf, yf, zf, vert, hrs, cla, a_s, k_i, cd0, hq, hg, s2s) in fins:
+        ua = u + q * zf - r * yf
+        if vert:
+            wn = v + r * xf - p * zf
+        else:
+            wn = w + p * yf - q * xf
+        vv = sqrt(ua * ua + wn * wn)
+        if vv == 0.0:
+            continue
+        alpha = atan2(wn, ua)
+        if hq >= 0:
+            alpha = alpha - hg * qpos[hq]
+        if fabs(alpha) <= a_s:
+            cl = cla * alpha
+        else:
+            cl = cla * a_s * sin(2.0 * alpha) / s2s
+        cd = cd0 + k_i * cl * cl
+        g = hrs * vv
+        fxf = g * (-cd * ua + cl * wn)
+        fnf = g * (-cd * wn - cl * ua)
+        if vert:
+            fyf, fzf = fnf, 0.0
+        else:
+            fyf, fzf = 0.0, fnf
+        t[0] += fxf
+        t[1] += fyf
+        t[2] += fzf
+        t[3] += yf * fzf - zf * fyf
+        t[4] += zf * fxf - xf * fzf
+        t[5] += xf * fyf - yf * fxf
+
+
 def _maneuvering_wrench_fn(mp: ManeuveringParams):
     """The reference (Python) manoeuvring wrench: ``f(u, v, w, p, q, r, qpos) -> (X..N)``.
 
@@ -263,22 +336,12 @@ def _maneuvering_wrench_fn(mp: ManeuveringParams):
     fins = [(f.x_m, f.y_m, f.z_m, bool(f.vertical), f.half_rho_S_kg_per_m, f.lift_slope_per_rad,
              f.stall_rad, f.induced_drag_factor, f.drag_coefficient, int(f.hinge_qpos_adr),
              f.hinge_gain, math.sin(2.0 * f.stall_rad)) for f in mp.fins]
-    sqrt, atan2, sin, fabs = math.sqrt, math.atan2, math.sin, math.fabs
+    sqrt, fabs = math.sqrt, math.fabs
+    coriolis, add_fins = _added_mass_coriolis, _add_fin_forces
 
     def wrench(u: float, v: float, w: float, p: float, q: float, r: float, qpos) -> tuple:
-        nu = (u, v, w, p, q, r)
         # (a) added-mass Coriolis-centripetal: -[w x P; w x H + v x P], [P; H] = M_A nu
-        PH = []
-        for i in range(6):
-            acc = 0.0
-            for j in range(6):
-                acc += A[i * 6 + j] * nu[j]
-            PH.append(acc)
-        P0, P1, P2, H0, H1, H2 = PH
-        t = [-(q * P2 - r * P1), -(r * P0 - p * P2), -(p * P1 - q * P0),
-             -((q * H2 - r * H1) + (v * P2 - w * P1)),
-             -((r * H0 - p * H2) + (w * P0 - u * P2)),
-             -((p * H1 - q * H0) + (u * P1 - v * P0))]
+        t = coriolis(A, u, v, w, p, q, r)
         # (b) damping and lift derivatives
         V = (1.0, u, v, w, p, q, r, fabs(u), fabs(v), fabs(w), fabs(p), fabs(q), fabs(r))
         for c, i, j, k in terms:
@@ -295,36 +358,7 @@ def _maneuvering_wrench_fn(mp: ManeuveringParams):
             t[4] += -x * fz
             t[5] += x * fy
         # (d) lifting surfaces: local velocity v_r + omega x r_f, incidence minus fin angle
-        for (xf, yf, zf, vert, hrs, cla, a_s, k_i, cd0, hq, hg, s2s) in fins:
-            ua = u + q * zf - r * yf
-            if vert:
-                wn = v + r * xf - p * zf
-            else:
-                wn = w + p * yf - q * xf
-            vv = sqrt(ua * ua + wn * wn)
-            if vv == 0.0:
-                continue
-            alpha = atan2(wn, ua)
-            if hq >= 0:
-                alpha = alpha - hg * qpos[hq]
-            if fabs(alpha) <= a_s:
-                cl = cla * alpha
-            else:
-                cl = cla * a_s * sin(2.0 * alpha) / s2s
-            cd = cd0 + k_i * cl * cl
-            g = hrs * vv
-            fxf = g * (-cd * ua + cl * wn)
-            fnf = g * (-cd * wn - cl * ua)
-            if vert:
-                fyf, fzf = fnf, 0.0
-            else:
-                fyf, fzf = 0.0, fnf
-            t[0] += fxf
-            t[1] += fyf
-            t[2] += fzf
-            t[3] += yf * fzf - zf * fyf
-            t[4] += zf * fxf - xf * fzf
-            t[5] += xf * fyf - yf * fxf
+        add_fins(t, fins, u, v, w, p, q, r, qpos)
         return t[0], t[1], t[2], t[3], t[4], t[5]
 
     return wrench
@@ -481,6 +515,13 @@ class HydroTerms:
     def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         self.kernel(d)(m, d)
 
+    def _mass_block(self, d: mujoco.MjData) -> memoryview:
+        """The free joint's 6 x 6 lower triangle of ``d.M``: a (21,) view, row by row."""
+        if not self._block_contiguous:  # pragma: no cover - layout guard
+            raise ValueError("d.M rows 0..5 are not contiguous")
+        s0 = self._Madr[0][0]
+        return memoryview(d.M[s0:s0 + 21])
+
     def _make_kernel(self, d: mujoco.MjData) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
         p = self.p
         b = p.body_id
@@ -488,11 +529,7 @@ class HydroTerms:
         qvel6 = memoryview(d.qvel[0:6])
         qpos = memoryview(d.qpos)
         iz = self.qadr + 2
-        s0 = self._Madr[0][0]
-        if not self._block_contiguous:  # pragma: no cover - layout guard
-            raise ValueError("d.M rows 0..5 are not contiguous")
-        blk_np = d.M[s0:s0 + 21]
-        blk = memoryview(blk_np)
+        blk = self._mass_block(d)
         qf: memoryview[float] = memoryview(d.qfrc_passive[0:6])
         last: list = [None]
         wind, buoy = self._wind, self._buoy
@@ -503,10 +540,8 @@ class HydroTerms:
         mp = p.maneuvering
         man = mp is not None
         wrench = _maneuvering_wrench_fn(mp) if mp is not None else _no_maneuvering
-        r_hull = p.hull_radius_m
         factorM = mujoco.mj_factorM
-        sub = submerged_fraction
-        surf = surface_kernel(p.sections) if p.sections is not None else None
+        surf = surface_kernel(p.sections) if p.sections is not None else _level_circle(p.hull_radius_m)
 
         def kernel(m: mujoco.MjModel, d: mujoco.MjData) -> None:
             fx = fy = fz = tx = ty = tz = 0.0
@@ -515,13 +550,8 @@ class HydroTerms:
             # keeps MuJoCo's fluid forces on at any depth (documented artefact), s = 1.
             # With hull sections (auvsim.plant.hydrostatics) frac is the submerged volume fraction
             # and the buoyancy (fzb, tbx..tbz) acts at the centre of the submerged volume.
-            if surf is not None:
-                frac, fzb, tbx, tby, tbz = surf(xmat.tolist(), qpos[iz], buoy[0])
-            else:
-                depth = -qpos[iz]  # frames.depth_from_mj_z, inlined
-                frac = 1.0 if depth >= r_hull else sub(depth, r_hull)
-                fzb = buoy[0] if depth >= r_hull else buoy[0] * frac
-                tbx = tby = tbz = 0.0
+            # Without sections, the level circle of radius hull_radius_m at o (_level_circle).
+            frac, fzb, tbx, tby, tbz = surf(xmat.tolist(), qpos[iz], buoy[0])
             s = frac if man else 1.0
             if am_on or man:
                 R00, R01, R02, R10, R11, R12, R20, R21, R22 = xmat.tolist()

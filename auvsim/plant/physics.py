@@ -1,11 +1,12 @@
 """The plants as dm_control physics: what :class:`auvsim.sim.task.DepthTask` steps.
 
 * :class:`VehiclePhysics` is a :class:`dm_control.mujoco.Physics` on the MuJoCo vehicle's own
-  model and data (shared, not copied): named accessors for the marine state read the named
-  bindings (``physics.named.data.qpos["auv_root"]``, resolved once to views) through
-  :func:`auvsim.plant.frames.marine_state_from_mj`, the one NED/FRD conversion; ``step(n)`` is n
-  physics steps of :meth:`auvsim.plant.vehicle.Vehicle.step` (project hydrodynamics, servo,
-  propeller); ``render`` draws the vehicle off-screen.
+  model and data (shared, not copied): its accessors for the marine state are fields of the
+  one reading of the state, :meth:`auvsim.plant.vehicle.Vehicle.marine_state` (MuJoCo's named
+  views of the free joint and the hinge through :func:`auvsim.plant.frames.marine_state_from_mj`,
+  the one NED/FRD conversion); ``step(n)`` is n physics steps of
+  :meth:`auvsim.plant.vehicle.Vehicle.step` (project hydrodynamics, servo, propeller);
+  ``render`` draws the vehicle off-screen.
 * :class:`PlantPhysics` adapts any :class:`auvsim.plant.plants.Plant` (the eq. 13 and linearised
   :class:`auvsim.plant.plants.LinearPlant`, or a user's plant) to the same interface, with the
   control sample as its one step: an exact integrator has no physics step of its own.
@@ -33,7 +34,6 @@ from typing import Protocol, runtime_checkable
 import mujoco
 import numpy as np
 
-from auvsim.plant import frames
 from auvsim.plant.state import MarineState
 from mpc.schema import whole_multiple
 
@@ -58,12 +58,6 @@ except ImportError:  # a library that loads but finds no device (EGL without a d
     os.environ["MUJOCO_GL"] = "disable"
     from dm_control.mujoco import engine, wrapper
 from dm_control.rl import control  # noqa: E402
-
-#: MJCF names the accessors bind to (every vehicle of models/ uses them).
-FREE_JOINT = "auv_root"
-PLANE_HINGE = "stern_plane"
-BODY = "auv"
-
 
 class MarinePhysics(Protocol):
     """What :class:`auvsim.sim.task.DepthTask` needs of a plant's physics."""
@@ -179,16 +173,6 @@ class VehiclePhysics(engine.Physics):
         self._current = self._c0.copy()
         self._accel = np.zeros(3)
         self._zero3 = np.zeros(3)
-        self._cmd = 0.0
-        # named bindings, resolved once to views of the MjData buffers (which never move)
-        qpos, qvel = self.named.data.qpos, self.named.data.qvel
-        self._free_qpos = qpos[FREE_JOINT]
-        self._free_qvel = qvel[FREE_JOINT]
-        self._hinge = qpos[PLANE_HINGE]
-        for view, buf in ((self._free_qpos, self.data.qpos), (self._free_qvel, self.data.qvel),
-                          (self._hinge, self.data.qpos)):
-            if not np.shares_memory(view, buf):  # pragma: no cover - dm_control's indexing contract
-                raise RuntimeError("named binding is not a view of MjData")
 
     # -- dm_control's reset context --------------------------------------------------------
     def reset(self, keyframe_id: int | None = None) -> None:
@@ -252,51 +236,42 @@ class VehiclePhysics(engine.Physics):
             self.failure = exc
 
     # -- named accessors (NED world, FRD body, relative to the water) ----------------------
-    def _marine(self) -> tuple:
-        return frames.marine_state_from_mj(self._free_qpos.tolist(), self._free_qvel.tolist(),
-                                           self.vehicle.current_ned_mps)
+    def marine_state(self) -> MarineState:
+        """The whole state record: the vehicle's own reading,
+        :meth:`auvsim.plant.vehicle.Vehicle.marine_state` (the accessors below are its fields)."""
+        return self.vehicle.marine_state()
 
     def pitch_rad(self) -> float:
         """Pitch theta, rad, nose-up positive."""
-        return self._marine()[2][1]
+        return self.marine_state().theta
 
     def heave_mps(self) -> float:
         """Heave velocity w of the CB relative to the water, m/s, FRD (+ down)."""
-        return self._marine()[3][2]
+        return self.marine_state().w
 
     def surge_mps(self) -> float:
         """Surge velocity u of the CB relative to the water, m/s, FRD."""
-        return self._marine()[3][0]
+        return self.marine_state().u
 
     def pitch_rate_rad_s(self) -> float:
         """Pitch rate q, rad/s, FRD (+ nose-up)."""
-        return self._marine()[4][1]
+        return self.marine_state().q
 
     def depth_m(self) -> float:
         """Depth z of the CB, m, positive down."""
-        return self._marine()[0][2]
+        return self.marine_state().z
 
     def position_ned_m(self) -> np.ndarray:
         """(3,) position of the CB, m, NED."""
-        return np.array(self._marine()[0])
+        return self.marine_state().position_ned_m
 
     def quat_nb_wxyz(self) -> np.ndarray:
         """(4,) attitude, body FRD -> NED, wxyz."""
-        return np.array(self._marine()[1])
+        return self.marine_state().quat_nb_wxyz
 
     def plane_angle_rad(self) -> float:
         """Actual stern-plane angle delta, rad (+ gives a nose-up moment)."""
-        return float(self._hinge[0])
-
-    def marine_state(self) -> MarineState:
-        """The whole state record (equal, bit for bit, to ``vehicle.marine_state()``)."""
-        pos, q_nb, (phi, theta, psi), (u, v, w), (p, q, r) = self._marine()
-        veh = self.vehicle
-        return MarineState(t=float(self.data.time), theta=theta, w=w, q=q, z=pos[2],
-                           delta=float(self._hinge[0]), u=u,
-                           position_ned_m=np.array(pos), quat_nb_wxyz=np.array(q_nb),
-                           delta_cmd=veh.plane_command_rad, thrust_N=veh.thrust_N,
-                           propeller_rpm=veh.propeller_rpm, v=v, phi=phi, psi=psi, p=p, r=r)
+        return self.marine_state().delta
 
     # -- pictures --------------------------------------------------------------------------
     def snapshot(self, height: int = 360, width: int = 640, distance_m: float | None = None,

@@ -114,6 +114,13 @@ class PropellerParams:
     source: str = "<unspecified>"
 
     def __post_init__(self) -> None:
+        self._check_propeller()
+        self._check_motor_and_speed_hold()
+        if self.torque_sign not in (1.0, -1.0, 0.0):
+            raise ValueError(f"{self.source}: propulsion.torque_sign must be +1, -1 or 0, got {self.torque_sign}")
+
+    def _check_propeller(self) -> None:
+        """The open-water propeller: D > 0, K_T and K_Q polynomials, 0 <= w < 1, 0 <= t < 1."""
         src = self.source
         if not (self.diameter_m > 0.0):
             raise ValueError(f"{src}: propulsion.diameter_m must be > 0, got {self.diameter_m}")
@@ -127,6 +134,11 @@ class PropellerParams:
         if not (0.0 <= self.thrust_deduction < 1.0):
             raise ValueError(f"{src}: propulsion.thrust_deduction must be in [0, 1), got "
                              f"{self.thrust_deduction}")
+
+    def _check_motor_and_speed_hold(self) -> None:
+        """The motor and the speed loop: 0 <= rpm_min < rpm_max, T_m > 0, a cruise speed > 0
+        and a speed-hold bandwidth in (0, 1 / T_m)."""
+        src = self.source
         if not (0.0 <= self.rpm_min < self.rpm_max):
             raise ValueError(f"{src}: propulsion needs 0 <= rpm_min < rpm_max, got "
                              f"{self.rpm_min}, {self.rpm_max}")
@@ -138,8 +150,6 @@ class PropellerParams:
         if not (0.0 < self.speed_hold_bandwidth_rad_s < 1.0 / self.motor_timeconst_s):
             raise ValueError(f"{src}: propulsion.speed_hold_bandwidth must be in (0, 1 / motor_timeconst) "
                              f"rad/s, got {self.speed_hold_bandwidth_rad_s}")
-        if self.torque_sign not in (1.0, -1.0, 0.0):
-            raise ValueError(f"{src}: propulsion.torque_sign must be +1, -1 or 0, got {self.torque_sign}")
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any], source: str) -> "PropellerParams":

@@ -107,20 +107,17 @@ def _residual(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, speed: float
     return np.array([a_ned[0], a_ned[2], pqr_dot[1], d.qacc[pb.hinge_dof_adr]])
 
 
-def solve_trim(m: mujoco.MjModel, pb: TrimProblem, speed_mps: float, depth_m: float,
-               *, tol: float = 1e-9) -> Trim:
-    """Trim for level flight at ``speed_mps`` (m/s through still water) and ``depth_m`` (m).
-
-    ``m`` must be the vehicle's model with its HydroTerms registered.  Uses a scratch MjData,
-    so the caller's simulation state is untouched.  Raises ``TrimError`` if no solution
-    within the thruster and plane limits is found.
-    """
+def _check_request(speed_mps: float, depth_m: float) -> None:
     if not (math.isfinite(speed_mps) and speed_mps >= 0.0):
         raise ValueError(f"speed_mps must be finite and >= 0, got {speed_mps}")
     if not (math.isfinite(depth_m) and depth_m >= 0.0):
         raise ValueError(f"depth_m must be finite and >= 0, got {depth_m}")
-    d = mujoco.MjData(m)
-    # Thrust guess: surge deceleration at zero thrust times the surge inertia.
+
+
+def _level_guess(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, speed_mps: float,
+                 depth_m: float) -> np.ndarray:
+    """The first guess x0 = [thrust, 0, 0, 0]: the surge deceleration at zero thrust times
+    the surge inertia (TrimError if that is beyond the thruster)."""
     x0 = np.zeros(4)
     r0 = _residual(m, d, pb, speed_mps, depth_m, x0)
     mujoco.mj_fullM(m, d, (Mfull := np.zeros((m.nv, m.nv))))
@@ -128,6 +125,14 @@ def solve_trim(m: mujoco.MjModel, pb: TrimProblem, speed_mps: float, depth_m: fl
     if x0[0] > pb.thrust_max_N:
         raise TrimError(f"trim at U={speed_mps} m/s needs about {x0[0]:.0f} N of thrust, more "
                         f"than the thruster's {pb.thrust_max_N} N (actuator ctrlrange)")
+    return x0
+
+
+def _search(m: mujoco.MjModel, d: mujoco.MjData, pb: TrimProblem, speed_mps: float, depth_m: float,
+            x0: np.ndarray, tol: float):
+    """(scipy root solution, max |residual| at it): Powell's hybrid method from ``x0``, then,
+    while it has neither converged nor reached ``tol``, from pitched guesses (nose up and
+    down), keeping the best."""
     def solve(guess: np.ndarray):
         s = root(lambda x: _residual(m, d, pb, speed_mps, depth_m, x), guess, method="hybr",
                  options={"xtol": 1e-13, "maxfev": 400})
@@ -144,6 +149,13 @@ def solve_trim(m: mujoco.MjModel, pb: TrimProblem, speed_mps: float, depth_m: fl
         cand, cand_resid = solve(guess)
         if cand_resid < resid:
             sol, resid = cand, cand_resid
+    return sol, resid
+
+
+def _accepted(m: mujoco.MjModel, pb: TrimProblem, sol, resid: float, speed_mps: float, depth_m: float,
+              tol: float) -> Trim:
+    """The :class:`Trim` of the search's end ``sol``, or TrimError saying why it is none: not
+    converged, residual above ``tol``, thrust or plane setpoint outside their ranges."""
     thrust, theta, delta, delta_cmd = (float(v) for v in sol.x)
     lo, hi = m.actuator_ctrlrange[pb.servo_actuator]
     if not sol.success and resid > tol:
@@ -167,3 +179,18 @@ def solve_trim(m: mujoco.MjModel, pb: TrimProblem, speed_mps: float, depth_m: fl
     return Trim(thrust_N=thrust, delta_rad=delta, pitch_rad=theta, delta_cmd_rad=delta_cmd,
                 speed_mps=float(speed_mps), depth_m=float(depth_m),
                 w_mps=float(speed_mps * math.sin(theta)), residual=resid)
+
+
+def solve_trim(m: mujoco.MjModel, pb: TrimProblem, speed_mps: float, depth_m: float,
+               *, tol: float = 1e-9) -> Trim:
+    """Trim for level flight at ``speed_mps`` (m/s through still water) and ``depth_m`` (m).
+
+    ``m`` must be the vehicle's model with its HydroTerms registered.  Uses a scratch MjData,
+    so the caller's simulation state is untouched.  Raises ``TrimError`` if no solution
+    within the thruster and plane limits is found.
+    """
+    _check_request(speed_mps, depth_m)
+    d = mujoco.MjData(m)
+    x0 = _level_guess(m, d, pb, speed_mps, depth_m)
+    sol, resid = _search(m, d, pb, speed_mps, depth_m, x0, tol)
+    return _accepted(m, pb, sol, resid, speed_mps, depth_m, tol)

@@ -32,7 +32,7 @@ loop (kp, kv, armature in the MJCF) makes the hinge follow ``act``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,7 +43,7 @@ from auvsim.plant import frames
 from auvsim.plant.hydrodynamics import (FinParams, HydroParams, HydroTerms, ManeuveringParams, active,
                                   is_active, lumped_added_mass, native_stepper, register)
 from auvsim.plant.hydrostatics import HullSections, surface_kernel
-from auvsim.plant.state import MarineState
+from auvsim.plant.state import MarineState, make_state
 from auvsim.plant.propulsion import Propeller, PropulsionUnit, SpeedHold, speed_hold_gains
 from auvsim.plant.trim import Trim, TrimProblem, solve_trim, write_state
 from auvsim.plant.water_inertia import water_inertia_matrix
@@ -177,17 +177,21 @@ def _finite(name: str, val: float) -> float:
     return f
 
 
-def _build_model(scene: Path, var: VehicleVariant) -> mujoco.MjModel:
-    """Load ``scene`` with MjSpec, apply ``var`` and compile."""
-    spec = mujoco.MjSpec.from_file(str(scene))
+def _edit_options(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """Timestep, integrator, gravity; the medium viscosity times ``drag_scale`` (MuJoCo's
+    linear (Stokes) drag coefficient is the viscosity: part of "drag")."""
     if var.timestep_s is not None:
         spec.option.timestep = var.timestep_s
     if var.integrator is not None:
         spec.option.integrator = int(_INTEGRATOR_NAMES[var.integrator])
     if var.gravity_mps2 is not None:
         spec.option.gravity = [0.0, 0.0, -var.gravity_mps2]
-    # MuJoCo's linear (Stokes) drag coefficient is the medium viscosity: part of "drag".
     spec.option.viscosity = spec.option.viscosity * var.drag_scale
+
+
+def _edit_numerics(spec: mujoco.MjSpec, var: VehicleVariant, scene: Path) -> None:
+    """The scene's ``net_buoyancy`` (N) and ``plane_rate_limit`` (rad/s) numerics, both
+    required, set from the variant."""
     numerics = {n.name: n for n in spec.numerics}
     for needed in ("net_buoyancy", "plane_rate_limit"):
         if needed not in numerics:
@@ -196,8 +200,13 @@ def _build_model(scene: Path, var: VehicleVariant) -> mujoco.MjModel:
         numerics["net_buoyancy"].data = [var.net_buoyancy_N]
     if var.servo_rate_limit_rad_s is not None:
         numerics["plane_rate_limit"].data = [var.servo_rate_limit_rad_s]
-    plane_body = spec.body(_PLANE_BODY)
-    plane_geoms = {g.name for g in plane_body.geoms}
+
+
+def _scale_fluid_coefficients(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """Every fluid geom's blunt, slender and angular drag coefficients times ``drag_scale``,
+    its Kutta and Magnus lift times ``lift_scale``, the stern plane's Kutta lift times
+    ``plane_effectiveness`` as well."""
+    plane_geoms = {g.name for g in spec.body(_PLANE_BODY).geoms}
     for g in spec.geoms:
         if g.fluid_ellipsoid == 0.0:
             continue
@@ -207,51 +216,109 @@ def _build_model(scene: Path, var: VehicleVariant) -> mujoco.MjModel:
         if g.name in plane_geoms:
             c[3] *= var.plane_effectiveness
         g.fluid_coefs = c.tolist()
+
+
+def _edit_servo(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """The stern-plane servo's time constant (its first dynamics parameter), s."""
     if var.servo_timeconst_s is not None:
         act = spec.actuator(_SERVO)
         prm = list(act.dynprm)
         prm[0] = var.servo_timeconst_s
         act.dynprm = prm
-    if var.mass_scale != 1.0 or var.inertia_scale != 1.0:
-        for b in spec.bodies:
-            if b.name == "world":
-                continue
-            b.mass = b.mass * var.mass_scale
-            b.inertia = [x * var.mass_scale * var.inertia_scale for x in b.inertia]
+
+
+def _scale_masses(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """Every body's mass times ``mass_scale``, its inertia times ``mass_scale * inertia_scale``."""
+    if var.mass_scale == 1.0 and var.inertia_scale == 1.0:
+        return
+    for b in spec.bodies:
+        if b.name == "world":
+            continue
+        b.mass = b.mass * var.mass_scale
+        b.inertia = [x * var.mass_scale * var.inertia_scale for x in b.inertia]
+
+
+def _move_plane(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """The stern-plane body (its hinge) at body x = ``plane_x_m``."""
     if var.plane_x_m is not None:
         pb = spec.body(_PLANE_BODY)
         pos = list(pb.pos)
         pos[0] = var.plane_x_m
         pb.pos = pos
-    # Whole-vehicle CG (MuJoCo body axes, relative to the CB): x = xg_m, z = -zgb_m; move the
-    # hull's inertial position, keeping the other bodies' mass where it is.
+
+
+def _place_cg_axis(spec: mujoco.MjSpec, axis: int, target: float) -> None:
+    """Move the hull's inertial position along MuJoCo body ``axis`` so that the whole
+    vehicle's CG is at ``target`` (m, relative to the CB), the other bodies' mass kept where
+    it is: (m_hull + m_rest) target = m_hull x_hull + sum m_b x_b."""
+    m0 = spec.compile()
+    b_hull = m0.body(_BODY).id
+    d0 = mujoco.MjData(m0)
+    mujoco.mj_kinematics(m0, d0)
+    mujoco.mj_comPos(m0, d0)
+    sub = [b for b in range(m0.nbody) if int(m0.body_rootid[b]) == b_hull and b != b_hull]
+    m_rest = sum(float(m0.body_mass[b]) for b in sub)
+    c_rest = sum(float(m0.body_mass[b]) * (d0.xipos[b][axis] - d0.xpos[b_hull][axis]) for b in sub)
+    m_hull = float(m0.body_mass[b_hull])
+    hb = spec.body(_BODY)
+    ipos = list(hb.ipos)
+    ipos[axis] = ((m_hull + m_rest) * target - c_rest) / m_hull
+    hb.ipos = ipos
+
+
+def _place_cg(spec: mujoco.MjSpec, var: VehicleVariant) -> None:
+    """Whole-vehicle CG (MuJoCo body axes, relative to the CB): x = xg_m, z = -zgb_m."""
     for axis, target in ((0, var.xg_m), (2, None if var.zgb_m is None else -var.zgb_m)):
-        if target is None:
-            continue
-        m0 = spec.compile()
-        b_hull = m0.body(_BODY).id
-        d0 = mujoco.MjData(m0)
-        mujoco.mj_kinematics(m0, d0)
-        mujoco.mj_comPos(m0, d0)
-        sub = [b for b in range(m0.nbody) if int(m0.body_rootid[b]) == b_hull and b != b_hull]
-        m_rest = sum(float(m0.body_mass[b]) for b in sub)
-        c_rest = sum(float(m0.body_mass[b]) * (d0.xipos[b][axis] - d0.xpos[b_hull][axis]) for b in sub)
-        m_hull = float(m0.body_mass[b_hull])
-        hb = spec.body(_BODY)
-        ipos = list(hb.ipos)
-        ipos[axis] = ((m_hull + m_rest) * target - c_rest) / m_hull
-        hb.ipos = ipos
-    m = spec.compile()
+        if target is not None:
+            _place_cg_axis(spec, axis, target)
+
+
+def _check_timestep(m: mujoco.MjModel, scene: Path) -> None:
     if not (0.0 < float(m.opt.timestep) <= MAX_TIMESTEP_S):
         raise TimestepError(f"{scene}: option timestep = {m.opt.timestep} s is outside (0, {MAX_TIMESTEP_S}] s "
                             "(the servo position loop diverges beyond ~0.012 s under Euler)")
-    if var.added_mass_scale != 1.0:
-        # MjSpec has no virtual-mass attribute (MuJoCo derives it from the shape at compile
-        # time); scale the compiled values, used by both MuJoCo and HydroTerms.
-        for g in range(m.ngeom):
-            if m.geom_fluid[g, 0] != 0.0:
-                m.geom_fluid[g, 6:12] *= var.added_mass_scale
+
+
+def _scale_added_mass(m: mujoco.MjModel, var: VehicleVariant) -> None:
+    """Every fluid geom's virtual mass and inertia times ``added_mass_scale``: MjSpec has no
+    virtual-mass attribute (MuJoCo derives it from the shape at compile time), so the
+    compiled values are scaled, used by both MuJoCo and HydroTerms."""
+    if var.added_mass_scale == 1.0:
+        return
+    for g in range(m.ngeom):
+        if m.geom_fluid[g, 0] != 0.0:
+            m.geom_fluid[g, 6:12] *= var.added_mass_scale
+
+
+def _build_model(scene: Path, var: VehicleVariant) -> mujoco.MjModel:
+    """Load ``scene`` with MjSpec, apply ``var`` and compile."""
+    spec = mujoco.MjSpec.from_file(str(scene))
+    _edit_options(spec, var)
+    _edit_numerics(spec, var, scene)
+    _scale_fluid_coefficients(spec, var)
+    _edit_servo(spec, var)
+    _scale_masses(spec, var)
+    _move_plane(spec, var)
+    _place_cg(spec, var)
+    m = spec.compile()
+    _check_timestep(m, scene)
+    _scale_added_mass(m, var)
     return m
+
+
+def _split_step(kernel: Callable[[mujoco.MjModel, mujoco.MjData], None],
+                ) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
+    """One ``mj_step`` with the Python hydro ``kernel``: mj_step1 (position, velocity, passive)
+    + the kernel + mj_step2 (actuation, acceleration, integration), exactly where the passive
+    callback would run it, without the cost of a C -> Python callback per step."""
+    s1, s2 = mujoco.mj_step1, mujoco.mj_step2
+
+    def step(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        s1(m, d)
+        kernel(m, d)
+        s2(m, d)
+
+    return step
 
 
 class Vehicle:
@@ -276,15 +343,39 @@ class Vehicle:
         self._scene = Path(scene) if scene is not None else DEFAULT_SCENE
         if not self._scene.is_file():
             raise FileNotFoundError(f"scene file not found: {self._scene}")
-        hydro_file = self._scene.parent / "hydro.toml"
-        if not hydro_file.is_file() and self._variant.coefficients:
-            raise VehicleFileError(f"{hydro_file}: not found, but VehicleVariant.coefficients overrides it")
-        self._hydro_model: HydroModel | None = (
-            load_hydro_model(hydro_file, dict(self._variant.coefficients)) if hydro_file.is_file() else None)
+        self._hydro_model = self._read_hydro_model()
         self._maneuvering = (self._hydro_model is not None
                              and self._hydro_model.kind is HydroModelKind.MANEUVERING)
         self._name = self._scene.parent.name
         m = _build_model(self._scene, self._variant)
+        self._check_model(m)
+        self._m = m
+        self._d = mujoco.MjData(m)
+        self._bind_names()
+        self._init_servo()
+        self._init_mass()
+        self._init_hydro()
+        self._init_state()
+        self._init_propulsion()
+        self._init_water_inertia()
+        self._native = (native_stepper(self._hydro, self._d, self._servo, self._servo_act, self._band)
+                        if native else None)
+        self.reset_rest(depth_m=10.0)
+
+    def _read_hydro_model(self) -> HydroModel | None:
+        """The ``hydro.toml`` beside the scene with the variant's coefficient overrides (None
+        without one: then the variant may override nothing)."""
+        hydro_file = self._scene.parent / "hydro.toml"
+        if not hydro_file.is_file():
+            if self._variant.coefficients:
+                raise VehicleFileError(f"{hydro_file}: not found, but VehicleVariant.coefficients overrides it")
+            return None
+        return load_hydro_model(hydro_file, dict(self._variant.coefficients))
+
+    def _check_model(self, m: mujoco.MjModel) -> None:
+        """A manoeuvring vehicle leaves MuJoCo's fluid model off (no fluid geoms, viscosity 0:
+        its forces would count twice); the integrator is one verified with the added-mass
+        scheme."""
         if self._maneuvering:
             fluid = [m.geom(g).name or str(g) for g in range(m.ngeom) if m.geom_fluid[g, 0] != 0.0]
             if m.opt.viscosity != 0.0:
@@ -292,24 +383,41 @@ class Vehicle:
                                        "vehicle (MuJoCo would add its inertia-box Stokes drag)")
             if fluid:
                 raise VehicleFileError(f"{self._scene}: geoms {fluid} use MuJoCo's fluid model, but "
-                                       f"{hydro_file} selects 'maneuvering' (forces would count twice)")
+                                       f"{self._scene.parent / 'hydro.toml'} selects 'maneuvering' "
+                                       "(forces would count twice)")
         if m.opt.integrator not in _INTEGRATORS:
             raise ValueError(f"{self._scene}: integrator {mujoco.mjtIntegrator(m.opt.integrator).name} "
                              "is not verified with the added-mass scheme; use implicit, "
                              "implicitfast or Euler")
-        self._m = m
-        self._d = mujoco.MjData(m)
+
+    def _bind_names(self) -> None:
+        """Ids of the named MJCF elements, and the state read through MuJoCo's named views of
+        the MjData buffers (which never move): the vehicle body's free joint and the hinge."""
+        m, d = self._m, self._d
         self._body = m.body(_BODY).id
         self._hull = m.geom(_HULL).id
-        j = m.body_jntadr[self._body]
-        self._qadr = int(m.jnt_qposadr[j])
-        self._vadr = int(m.jnt_dofadr[j])
-        hj = m.joint(_HINGE).id
-        self._hinge_q = int(m.jnt_qposadr[hj])
-        self._hinge_v = int(m.jnt_dofadr[hj])
+        self._free_joint = int(m.body_jntadr[self._body])  # the vehicle body's own (free) joint
+        free = d.joint(self._free_joint)
+        hinge = d.joint(_HINGE)
         self._servo = m.actuator(_SERVO).id
         self._thruster = m.actuator(_THRUSTER).id
         self._servo_act = int(m.actuator_actadr[self._servo])
+        # addresses for the trim problem, the compiled stepper and ``ids``
+        self._qadr, self._vadr = int(m.jnt_qposadr[free.id]), int(m.jnt_dofadr[free.id])
+        self._hinge_q, self._hinge_v = int(m.jnt_qposadr[hinge.id]), int(m.jnt_dofadr[hinge.id])
+        # (7,) [position (MuJoCo world), quaternion wxyz], (6,) [world velocity, body rates]
+        self._free_qpos: memoryview[float] = memoryview(free.qpos)
+        self._free_qvel: memoryview[float] = memoryview(free.qvel)
+        self._hinge_qpos: memoryview[float] = memoryview(hinge.qpos)
+        self._hinge_qvel: memoryview[float] = memoryview(hinge.qvel)
+        for view, buf in ((free.qpos, d.qpos), (free.qvel, d.qvel), (hinge.qpos, d.qpos), (hinge.qvel, d.qvel)):
+            if not np.shares_memory(view, buf):  # pragma: no cover - the bindings' contract
+                raise RuntimeError("named joint binding is not a view of MjData")
+
+    def _init_servo(self) -> None:
+        """The stern-plane servo: a first-order filtered position actuator, its range, rate
+        limit and the band of the rate limiter (module docstring)."""
+        m = self._m
         if self._servo_act < 0 or int(m.actuator_dyntype[self._servo]) not in (
                 int(mujoco.mjtDyn.mjDYN_FILTEREXACT), int(mujoco.mjtDyn.mjDYN_FILTER)):
             raise ValueError(f"{_SERVO} must be a <position timeconst=...> actuator")
@@ -326,13 +434,17 @@ class Vehicle:
         else:
             self._band = self._rate * self._tau
 
-        # Mass, weight, displaced volume (from the model's numbers).
+    def _init_mass(self) -> None:
+        """Mass, gravity, water density and displaced volume V = (m g + (B - W)) / (rho g)
+        (from the model's numbers); the hull's semi-axes."""
+        m = self._m
         sub = [b for b in range(m.nbody) if int(m.body_rootid[b]) == self._body]
         self._mass = float(sum(m.body_mass[b] for b in sub))
         self._g0 = float(np.linalg.norm(m.opt.gravity))
         rho = float(m.opt.density)
         if rho <= 0.0:
             raise ValueError(f"{self._scene}: option density must be > 0")
+        self._rho = rho
         net = float(m.numeric("net_buoyancy").data[0])
         g_ref = self._g0 if self._g0 > 0.0 else 9.81
         self._volume = (self._mass * g_ref + net) / (rho * g_ref)
@@ -340,36 +452,39 @@ class Vehicle:
             raise ValueError(f"net buoyancy {net} N gives a non-positive displaced volume")
         size = m.geom_size[self._hull]
         self._semi_axes = (float(size[0]), float(size[1]), float(size[2]))
+
+    def _init_hydro(self) -> None:
+        """The project's hydrodynamics (auvsim.plant.hydrodynamics): M_A (the manoeuvring
+        model's, or lumped from MuJoCo's fluid geoms), the hull sections of the free surface,
+        the kernel registered for this model."""
+        m, hm, rho = self._m, self._hydro_model, self._rho
         if self._maneuvering:
-            hm = self._hydro_model
             assert hm is not None and hm.added_mass_frd is not None  # a maneuvering model has M_A
             self._M_A_B = frames.mat6_mj_to_frd(hm.added_mass_frd * self._variant.added_mass_scale)
-            mparams = self._maneuvering_params(m, hm, rho)
-        else:
-            self._M_A_B = lumped_added_mass(m, self._body)
-            mparams = None
-        r_hull = float(max(size[1], size[2]))
-        self._rho = rho
-        if self._maneuvering:
+            mparams: ManeuveringParams | None = self._maneuvering_params(m, hm, rho)
             # MuJoCo's own fluid model off: with density > 0 it applies its inertia-box drag
             # to every body (geoms without fluidshape); the scene's density is the water's.
             m.opt.density = 0.0
-        hm = self._hydro_model
-        if hm is not None:  # the free surface integrates the hull profile of hydro.toml
-            self._sections: HullSections | None = HullSections(
-                tuple(float(x) for x in hm.hull.stations_x_m), tuple(float(r) for r in hm.hull.radii_m),
-                tuple(float(w) for w in hm.hull.widths_m))
         else:
-            self._sections = None
+            self._M_A_B = lumped_added_mass(m, self._body)
+            mparams = None
+        # the free surface integrates the hull profile of hydro.toml
+        self._sections: HullSections | None = None if hm is None else HullSections(
+            tuple(float(x) for x in hm.hull.stations_x_m), tuple(float(r) for r in hm.hull.radii_m),
+            tuple(float(w) for w in hm.hull.widths_m))
+        size = m.geom_size[self._hull]
         self._hydro_params = HydroParams(M_A=self._M_A_B, volume_m3=self._volume,
-                                         hull_radius_m=r_hull, body_id=self._body,
+                                         hull_radius_m=float(max(size[1], size[2])), body_id=self._body,
                                          maneuvering=mparams,
                                          density_kg_m3=rho if self._maneuvering else None,
                                          sections=self._sections)
         self._hydro = HydroTerms(m, self._hydro_params)
         register(self._hydro)
         self._kernel = self._hydro.kernel(self._d)
+        self._split_step = _split_step(self._kernel)
 
+    def _init_state(self) -> None:
+        """The trim problem, the held inputs and the cached buffer views."""
         self._trim_problem = TrimProblem(
             body_qpos_adr=self._qadr, body_dof_adr=self._vadr, hinge_qpos_adr=self._hinge_q,
             hinge_dof_adr=self._hinge_v, servo_actuator=self._servo,
@@ -387,26 +502,28 @@ class Vehicle:
         self._actv: memoryview[float] = memoryview(self._d.act)
         self._qpos = self._d.qpos
         self._qvel = self._d.qvel
-        # Propulsion (auvsim/plant/propulsion.py): propeller + motor + speed hold, advanced once per
-        # step(n) call; its hull force and roll moment enter through the kernel's propulsion
-        # hook, the MJCF thruster's ctrl stays 0 while the propeller flies.
+
+    def _init_propulsion(self) -> None:
+        """Propulsion (auvsim/plant/propulsion.py): propeller + motor + speed hold, advanced
+        once per step(n) call; its hull force and roll moment enter through the kernel's
+        propulsion hook, the MJCF thruster's ctrl stays 0 while the propeller flies."""
+        hm = self._hydro_model
         pp = hm.propulsion if hm is not None else None
-        self._prop_unit = PropulsionUnit(Propeller(pp, rho)) if pp is not None else None
+        self._prop_unit = PropulsionUnit(Propeller(pp, self._rho)) if pp is not None else None
         self._prop_on = False  # False: the thruster ctrl is a direct force (set_thrust)
         self._hold_armed = False  # the speed hold stays on across resets
         self._speed_hold_bw = pp.speed_hold_bandwidth_rad_s if pp is not None else 1.0
         self._thrust_trim = 0.0
         self._reset_speed = 0.0
-        # Water-motion inertia (auvsim/plant/water_inertia.py): (6, 3) map of the water's
-        # acceleration (body axes) to the Froude-Krylov + added-mass wrench, FRD at o.
-        self._wi_K = water_inertia_matrix(frames.mat6_mj_to_frd(self._M_A_B), rho, self._volume)
+
+    def _init_water_inertia(self) -> None:
+        """Water-motion inertia (auvsim/plant/water_inertia.py): (6, 3) map of the water's
+        acceleration (body axes) to the Froude-Krylov + added-mass wrench, FRD at o."""
+        self._wi_K = water_inertia_matrix(frames.mat6_mj_to_frd(self._M_A_B), self._rho, self._volume)
         self._a_water_ned = np.zeros(3)
         self._wi_active = False
         self._wind_ramp: tuple[float, float, float] | None = None
         self._surface = surface_kernel(self._sections) if self._sections is not None else None
-        self._native = (native_stepper(self._hydro, self._d, self._servo, self._servo_act, self._band)
-                        if native else None)
-        self.reset_rest(depth_m=10.0)
 
     def _maneuvering_params(self, m: mujoco.MjModel, hm: HydroModel, rho: float) -> ManeuveringParams:
         """Kernel constants of the manoeuvring model with the variant's scale factors:
@@ -536,17 +653,23 @@ class Vehicle:
         """Same as ``added_mass_frd`` in MuJoCo body axes (x fwd, y port, z up)."""
         return self._M_A_B.copy()
 
+    def _reference_data(self) -> mujoco.MjData:
+        """Scratch data at the reference pose: ``qpos0`` with the CB at the origin, level,
+        heading north, positions and CoM computed."""
+        d = mujoco.MjData(self._m)
+        d.qpos[:] = self._m.qpos0
+        free = d.joint(self._free_joint)
+        free.qpos[:3] = 0.0
+        free.qpos[3:] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(self._m, d)
+        mujoco.mj_comPos(self._m, d)
+        return d
+
     @property
     def rigid_mass_frd(self) -> np.ndarray:
         """Rigid-body mass matrix M_RB (6, 6) about the CB in FRD axes with the stern plane held
         at delta = 0 (Fossen 2021 eq. 3.44 with r_bg below), kg, kg m, kg m^2."""
-        d = mujoco.MjData(self._m)
-        d.qpos[:] = self._m.qpos0
-        a = self._qadr
-        d.qpos[a:a + 3] = 0.0
-        d.qpos[a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
-        mujoco.mj_kinematics(self._m, d)
-        mujoco.mj_comPos(self._m, d)
+        d = self._reference_data()
         mujoco.mj_crb(self._m, d)
         Mf = np.zeros((self._m.nv, self._m.nv))
         mujoco.mj_fullM(self._m, d, Mf)
@@ -556,13 +679,7 @@ class Vehicle:
     @property
     def r_bg_frd(self) -> np.ndarray:
         """Whole-vehicle CG relative to the CB (3,), FRD, m, plane at delta = 0."""
-        d = mujoco.MjData(self._m)
-        d.qpos[:] = self._m.qpos0
-        a = self._qadr
-        d.qpos[a:a + 3] = 0.0
-        d.qpos[a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
-        mujoco.mj_kinematics(self._m, d)
-        mujoco.mj_comPos(self._m, d)
+        d = self._reference_data()
         return frames.vec_mj_to_ned(d.subtree_com[self._body] - d.xpos[self._body])
 
     @property
@@ -735,10 +852,9 @@ class Vehicle:
     def _surge_rel(self) -> float:
         """Surge speed through the water, m/s (body x = FRD x)."""
         R = self._d.xmat[self._body]
-        qv = self._qvel
+        qv = self._free_qvel
         w = self._current_tuple_mj
-        b = self._vadr
-        return float(R[0] * (qv[b] - w[0]) + R[3] * (qv[b + 1] - w[1]) + R[6] * (qv[b + 2] - w[2]))
+        return float(R[0] * (qv[0] - w[0]) + R[3] * (qv[1] - w[1]) + R[6] * (qv[2] - w[2]))
 
     def _engage_propeller(self, thrust_N: float, u_mps: float) -> None:
         unit = self._need_propeller()
@@ -838,7 +954,7 @@ class Vehicle:
         a_B = R9.reshape(3, 3).T @ frames.vec_ned_to_mj(self._a_water_ned)
         f = 1.0
         if self._surface is not None:
-            f = self._surface(R9.tolist(), float(self._qpos[self._qadr + 2]), 1.0)[0]
+            f = self._surface(R9.tolist(), self._free_qpos[2], 1.0)[0]
         self._hydro.set_water_inertia_wrench(f * (self._wi_K @ (frames.S @ a_B)))
 
     def set_current(self, current_ned_mps: Sequence[float] | np.ndarray) -> None:
@@ -860,18 +976,37 @@ class Vehicle:
         """Advance ``n`` physics steps; raises ``VehicleDiverged`` on divergence."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n must be a non-negative int, got {n!r}")
+        t0 = self._d.time
+        if n > 0:
+            self._start_interval(int(n))
+        if is_active():
+            # the passive callback is installed: mj_step already runs the hydro kernel
+            self._python_steps(int(n), mujoco.mj_step)
+        elif self._native is not None:
+            self._native(int(n), self._cmd)  # the loop of _python_steps, compiled (with the ramp)
+        else:
+            self._python_steps(int(n), self._split_step)  # the Python kernel
+        if self._wind_ramp is not None:
+            self._ramped_current()
+        self._check(t0, int(n))
+
+    def _start_interval(self, n: int) -> None:
+        """The hooks held over the next ``n`` steps: speed hold, motor and propeller over the
+        interval; the water-inertia wrench in the present body axes."""
+        if self._prop_on:
+            assert self._prop_unit is not None  # flying implies a unit
+            X, K = self._prop_unit.interval(self._surge_rel(), n * float(self._m.opt.timestep))
+            self._hydro.set_propulsion(X, K)
+        if self._wi_active:
+            self._apply_water_inertia()
+
+    def _python_steps(self, n: int, physics_step: Callable[[mujoco.MjModel, mujoco.MjData], None]) -> None:
+        """``n`` steps of ``physics_step(m, d)`` in Python, each after the servo's rate limiter
+        (ctrl clamped to act +- band, module docstring) and followed by the water's ramp."""
         m, d = self._m, self._d
         ctrl, act = self._ctrl, self._actv
         i_s, i_a = self._servo, self._servo_act
         cmd, band = self._cmd, self._band
-        t0 = d.time
-        if n > 0:
-            if self._prop_on:  # speed hold, motor and propeller over this interval
-                assert self._prop_unit is not None  # flying implies a unit
-                X, K = self._prop_unit.interval(self._surge_rel(), n * float(m.opt.timestep))
-                self._hydro.set_propulsion(X, K)
-            if self._wi_active:
-                self._apply_water_inertia()
         ramp = self._wind_ramp
         if ramp is not None:
             # the water accelerates: its velocity (m.opt.wind, MuJoCo world) ramps by a dt after
@@ -882,41 +1017,22 @@ class Vehicle:
             dt = float(m.opt.timestep)
             w0, w1, w2 = (float(x) for x in wind)
             wcache = self._hydro._wind
-        if is_active():
-            # the passive callback is installed: mj_step already runs the hydro kernel
-            mj_step = mujoco.mj_step
-            for _ in range(int(n)):
-                a = act[i_a]
-                ctrl[i_s] = a + band if cmd > a + band else (a - band if cmd < a - band else cmd)
-                mj_step(m, d)
-                if ramp is not None:
-                    w0, w1, w2 = w0 + r0 * dt, w1 + r1 * dt, w2 + r2 * dt
-                    wind[:] = (w0, w1, w2)
-                    wcache[0] = (w0, w1, w2)
-        elif self._native is not None:
-            self._native(int(n), cmd)  # the loop below, compiled (with the ramp)
-        else:
-            # mj_step = mj_step1 (position, velocity, passive) + mj_step2 (actuation,
-            # acceleration, integration): the kernel runs in between, exactly where the passive
-            # callback would, without the cost of a C -> Python callback per step.
-            s1, s2, k = mujoco.mj_step1, mujoco.mj_step2, self._kernel
-            for _ in range(int(n)):
-                a = act[i_a]
-                ctrl[i_s] = a + band if cmd > a + band else (a - band if cmd < a - band else cmd)
-                s1(m, d)
-                k(m, d)
-                s2(m, d)
-                if ramp is not None:
-                    w0, w1, w2 = w0 + r0 * dt, w1 + r1 * dt, w2 + r2 * dt
-                    wind[:] = (w0, w1, w2)
-                    wcache[0] = (w0, w1, w2)
-        if ramp is not None:  # the current now (NED), for the marine state and the kernels
-            w = m.opt.wind
-            self._hydro._wind[0] = (float(w[0]), float(w[1]), float(w[2]))
-            c = self._current_ned = frames.vec_mj_to_ned(w)
-            self._current_tuple = (float(c[0]), float(c[1]), float(c[2]))
-            self._current_tuple_mj = self._hydro._wind[0]
-        self._check(t0, int(n))
+        for _ in range(n):
+            a = act[i_a]
+            ctrl[i_s] = a + band if cmd > a + band else (a - band if cmd < a - band else cmd)
+            physics_step(m, d)
+            if ramp is not None:
+                w0, w1, w2 = w0 + r0 * dt, w1 + r1 * dt, w2 + r2 * dt
+                wind[:] = (w0, w1, w2)
+                wcache[0] = (w0, w1, w2)
+
+    def _ramped_current(self) -> None:
+        """The current now (NED) after the water's ramp, for the marine state and the kernels."""
+        w = self._m.opt.wind
+        self._hydro._wind[0] = (float(w[0]), float(w[1]), float(w[2]))
+        c = self._current_ned = frames.vec_mj_to_ned(w)
+        self._current_tuple = (float(c[0]), float(c[1]), float(c[2]))
+        self._current_tuple_mj = self._hydro._wind[0]
 
     def _bad_count(self) -> int:
         w = self._d.warning
@@ -931,27 +1047,25 @@ class Vehicle:
             self._badqacc = nbad
             raise VehicleDiverged(t0, f"MuJoCo reported a bad state (mjWARN_BADQPOS/BADQVEL/"
                                       f"BADQACC) within the {n} steps after this time and reset it")
-        a, b = self._qadr, self._vadr
-        qv = self._qvel.tolist()
-        qp = self._qpos.tolist()
-        if not all(map(math.isfinite, qv)) or not all(map(math.isfinite, qp)):
+        if not all(map(math.isfinite, self._qvel.tolist())) or not all(map(math.isfinite, self._qpos.tolist())):
             raise VehicleDiverged(d.time, "non-finite qpos/qvel")
-        speed = math.sqrt(qv[b] ** 2 + qv[b + 1] ** 2 + qv[b + 2] ** 2)
+        vx, vy, vz, wx, wy, wz = self._free_qvel.tolist()
+        speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
         if speed > _MAX_SPEED_MPS:
             raise VehicleDiverged(d.time, f"speed {speed:.3g} m/s > {_MAX_SPEED_MPS} m/s")
-        rate = math.sqrt(qv[b + 3] ** 2 + qv[b + 4] ** 2 + qv[b + 5] ** 2)
+        rate = math.sqrt(wx ** 2 + wy ** 2 + wz ** 2)
         if rate > _MAX_RATE_RADPS:
             raise VehicleDiverged(d.time, f"angular rate {rate:.3g} rad/s > {_MAX_RATE_RADPS} rad/s")
-        q = qp
-        if q[a + 2] > _MAX_ALTITUDE_M:
-            raise VehicleDiverged(d.time, f"vehicle {q[a + 2]:.3g} m above the surface")
-        if -q[a + 2] > _MAX_DEPTH_M:
-            raise VehicleDiverged(d.time, f"depth {-q[a + 2]:.3g} m")
-        hinge_rate = qv[self._hinge_v]
+        z_mj = self._free_qpos[2]  # MuJoCo z up: the CB's height above the surface
+        if z_mj > _MAX_ALTITUDE_M:
+            raise VehicleDiverged(d.time, f"vehicle {z_mj:.3g} m above the surface")
+        if -z_mj > _MAX_DEPTH_M:
+            raise VehicleDiverged(d.time, f"depth {-z_mj:.3g} m")
+        hinge_rate = self._hinge_qvel[0]
         if abs(hinge_rate) > _MAX_HINGE_RATE_RADPS:
             raise VehicleDiverged(d.time, f"stern-plane hinge rate {hinge_rate:.3g} rad/s > "
                                           f"{_MAX_HINGE_RATE_RADPS} rad/s (servo loop diverged)")
-        hinge = q[self._hinge_q]
+        hinge = self._hinge_qpos[0]
         if abs(hinge) > _MAX_HINGE_ANGLE_RAD:
             raise VehicleDiverged(d.time, f"stern-plane hinge at {hinge:.3g} rad, beyond "
                                           f"{_MAX_HINGE_ANGLE_RAD} rad (servo loop diverged)")
@@ -980,13 +1094,13 @@ class Vehicle:
         return active()
 
     def marine_state(self) -> MarineState:
-        """Current state in NED/FRD (of the CB, velocities relative to the water)."""
-        d = self._d
-        a, b = self._qadr, self._vadr
+        """Current state in NED/FRD (of the CB, velocities relative to the water): the one
+        reading of the state, from the named views of the free joint and the hinge through
+        :func:`auvsim.plant.frames.marine_state_from_mj` (the physics' accessors read it too)."""
         pos, q_nb, (phi, theta, psi), (u, v, w), (p, q, r) = frames.marine_state_from_mj(
-            self._qpos[a:a + 7].tolist(), self._qvel[b:b + 6].tolist(), self._current_tuple)
-        return MarineState(theta=theta, w=w, q=q, z=pos[2], u=u,
-                           delta=float(self._qpos[self._hinge_q]), t=float(d.time),
-                           position_ned_m=np.array(pos), quat_nb_wxyz=np.array(q_nb),
-                           delta_cmd=self._cmd, thrust_N=self.thrust_N,
-                           v=v, phi=phi, psi=psi, p=p, r=r, propeller_rpm=self.propeller_rpm)
+            self._free_qpos.tolist(), self._free_qvel.tolist(), self._current_tuple)
+        # make_state: MarineState(t, theta, w, q, z, delta, u, position, quat, delta_cmd,
+        # thrust_N, propeller_rpm, v, phi, psi, p, r), every field, the fast way (once a sample)
+        return make_state(float(self._d.time), theta, w, q, pos[2], self._hinge_qpos[0], u,
+                          np.array(pos), np.array(q_nb), self._cmd, self.thrust_N, self.propeller_rpm,
+                          v, phi, psi, p, r)

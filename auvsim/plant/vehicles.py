@@ -300,26 +300,21 @@ def _apply_overrides(data: dict, overrides: dict[str, float], src: Path) -> None
         ent["value"] = float(val)
 
 
-def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None) -> HydroModel:
-    """Read and validate a vehicle's ``hydro.toml``, with ``overrides`` ({dotted key: value},
-    e.g. ``{"damping.Zuw": -20.0, "fin.stern_plane.x": -0.6}``) applied first; errors name the
-    file and the key."""
-    src = Path(path)
+def _read_toml(src: Path) -> dict:
     where = str(src)
     try:
-        data = tomllib.loads(src.read_text())
+        return tomllib.loads(src.read_text())
     except FileNotFoundError as exc:
         raise fail(VehicleFileError, where, "", "file not found") from exc
     except tomllib.TOMLDecodeError as exc:
         raise fail(VehicleFileError, where, "", f"not valid TOML ({exc})") from exc
-    if overrides:
-        _apply_overrides(data, overrides, src)
-    check_keys(data, ("model", "added_mass", "damping", "hull", "fin", "propulsion"), where, "",
-               VehicleFileError, what="table")
-    model = check_table(data.get("model"), "model", where, VehicleFileError)
-    kind = HydroModelKind(check_choice(model.get("kind"), [k.value for k in HydroModelKind], "model.kind", where,
-                                       VehicleFileError))
-    coefs: dict[str, Coefficient] = {}
+
+
+def _hull(data: Mapping[str, Any], src: Path, kind: HydroModelKind,
+          coefs: dict[str, Coefficient]) -> tuple[HullProfile, Coefficient]:
+    """The ``[hull]`` table: its profile (Myring or spheroid, in ``strips`` sections) and the
+    cross-flow drag coefficient C_Dc (required for a manoeuvring model, >= 0)."""
+    where = str(src)
     hull_tab = check_table(data.get("hull"), "hull", where, VehicleFileError)
     n_strips = check_integer(hull_tab.get("strips", 60), "hull.strips", where, 4, 400, VehicleFileError)
     profile = check_choice(hull_tab.get("profile"), ("myring", "spheroid"), "hull.profile", where, VehicleFileError)
@@ -329,71 +324,131 @@ def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None
     if cdc.source != "default":
         coefs[cdc.name] = cdc
     check_number(cdc.value, "hull.cross_flow_drag_coefficient.value", where, Rule(0.0), VehicleFileError)
+    return hull, cdc
 
+
+def _added_mass(data: Mapping[str, Any], src: Path, coefs: dict[str, Coefficient]) -> np.ndarray:
+    """Fossen's M_A (6, 6), FRD at o, from the ``[added_mass]`` derivatives (each entry minus its
+    derivative, e.g. M_A[2, 2] = -Z_wdot; the diagonal required): symmetric, positive definite."""
+    where = str(src)
+    am = check_table(data.get("added_mass"), "added_mass", where, VehicleFileError)
+    check_keys(am, tuple(ADDED_MASS_NAMES), where, "added_mass", VehicleFileError, what="added-mass derivative")
+    M_A = np.zeros((6, 6))
+    for k, (i, j) in ADDED_MASS_NAMES.items():
+        c = _coef(am, k, src, "added_mass", required=i == j)
+        if c is not None:
+            coefs[c.name] = c
+            M_A[i, j] = -c.value
+    if not np.allclose(M_A, M_A.T, rtol=0, atol=1e-12):
+        raise fail(VehicleFileError, where, "added_mass", "expected a symmetric M_A (e.g. Zqdot = Mwdot, "
+                   "Yrdot = Nvdot: an ideal fluid's added mass is), got an asymmetric one")
+    if np.min(np.linalg.eigvalsh(M_A)) <= 0.0:
+        raise fail(VehicleFileError, where, "added_mass", "expected a positive definite M_A, got one that is not")
+    return M_A
+
+
+def _damping(data: Mapping[str, Any], src: Path, coefs: dict[str, Coefficient],
+             ) -> tuple[dict[str, Coefficient], list[tuple[int, int, int, float]]]:
+    """The ``[damping]`` derivatives by name, and as terms (component, factor i, factor j,
+    coefficient) of the wrench (auvsim.plant.hydrodynamics.ManeuveringParams)."""
+    damping: dict[str, Coefficient] = {}
+    terms: list[tuple[int, int, int, float]] = []
+    for k, ent in (data.get("damping") or {}).items():
+        comp, i, j = _parse_term(k, src)
+        c = _coef({k: ent}, k, src, "damping")
+        coefs[c.name] = c
+        damping[k] = c
+        terms.append((comp, i, j, c.value))
+    return damping, terms
+
+
+#: Every fin's coefficients and their units.
+_FIN_KEYS: tuple[tuple[str, str], ...] = (
+    ("x", "m"), ("y", "m"), ("z", "m"), ("lift_gain", "kg/(m rad)"), ("lift_slope", "1/rad"),
+    ("stall_angle", "rad"), ("aspect_ratio", "1"), ("oswald_efficiency", "1"), ("drag_coefficient", "1"))
+#: The fin coefficients that must be positive (True: > 0; False: >= 0).
+_FIN_POSITIVE: tuple[tuple[str, bool], ...] = (
+    ("lift_slope", True), ("stall_angle", True), ("aspect_ratio", True), ("oswald_efficiency", True),
+    ("lift_gain", False), ("drag_coefficient", False))
+
+
+def _fin(ft: Mapping[str, Any], n: int, src: Path, coefs: dict[str, Coefficient]) -> FinSpec:
+    """The ``n``-th ``[[fin]]`` table: name, orientation, hinge and coefficients."""
+    where, pre = str(src), f"fin[{n}]"
+    name = ft.get("name")
+    if not isinstance(name, str) or not name:
+        raise fail(VehicleFileError, where, f"{pre}.name", f"expected a non-empty string, got {name!r}")
+    orient = check_choice(ft.get("orientation"), ("horizontal", "vertical"), f"{pre}.orientation", where,
+                          VehicleFileError)
+    hinge = ft.get("hinge", "")
+    if not isinstance(hinge, str):
+        raise fail(VehicleFileError, where, f"{pre}.hinge", f"expected a joint name or \"\", got {hinge!r}")
+    vals = {}
+    for key, unit in _FIN_KEYS:
+        c = _coef(ft, key, src, pre, unit)
+        coefs[c.name] = c
+        vals[key] = c.value
+    for key, lo_open in _FIN_POSITIVE:
+        check_number(vals[key], f"{pre}.{key}.value", where, Rule(0.0, lo_open=lo_open), VehicleFileError)
+    return FinSpec(name=name, orientation=orient, hinge=hinge, x_m=vals["x"], y_m=vals["y"],
+                   z_m=vals["z"], lift_gain_kg_per_m=vals["lift_gain"],
+                   lift_slope_per_rad=vals["lift_slope"], stall_rad=vals["stall_angle"],
+                   aspect_ratio=vals["aspect_ratio"],
+                   oswald_efficiency=vals["oswald_efficiency"],
+                   drag_coefficient=vals["drag_coefficient"])
+
+
+def _fins(data: Mapping[str, Any], src: Path, coefs: dict[str, Coefficient]) -> list[FinSpec]:
+    fin_list = data.get("fin") or []
+    if not isinstance(fin_list, list):
+        raise fail(VehicleFileError, str(src), "fin", f"expected an array of tables [[fin]], got {fin_list!r}")
+    return [_fin(ft, n, src, coefs) for n, ft in enumerate(fin_list)]
+
+
+def _no_maneuvering_tables(data: Mapping[str, Any], src: Path) -> None:
+    """An 'ellipsoid' vehicle has no [added_mass], [damping] or [[fin]]."""
+    if any(k in data for k in ("added_mass", "damping", "fin")):
+        extra = next(k for k in ("added_mass", "damping", "fin") if k in data)
+        raise fail(VehicleFileError, str(src), extra, "expected no such table for an 'ellipsoid' vehicle (its "
+                   "hydrodynamics come from the MJCF's fluid geoms; [added_mass], [damping] and [[fin]] are for "
+                   "'maneuvering'), got one")
+
+
+def _propulsion(data: Mapping[str, Any], src: Path) -> PropellerParams | None:
+    if "propulsion" not in data:
+        return None
+    try:
+        return PropellerParams.from_table(data["propulsion"], str(src))
+    except ValueError as exc:
+        raise VehicleFileError(str(exc)) from None
+
+
+def load_hydro_model(path: Path | str, overrides: dict[str, float] | None = None) -> HydroModel:
+    """Read and validate a vehicle's ``hydro.toml``, with ``overrides`` ({dotted key: value},
+    e.g. ``{"damping.Zuw": -20.0, "fin.stern_plane.x": -0.6}``) applied first; errors name the
+    file and the key."""
+    src = Path(path)
+    where = str(src)
+    data = _read_toml(src)
+    if overrides:
+        _apply_overrides(data, overrides, src)
+    check_keys(data, ("model", "added_mass", "damping", "hull", "fin", "propulsion"), where, "",
+               VehicleFileError, what="table")
+    model = check_table(data.get("model"), "model", where, VehicleFileError)
+    kind = HydroModelKind(check_choice(model.get("kind"), [k.value for k in HydroModelKind], "model.kind", where,
+                                       VehicleFileError))
+    coefs: dict[str, Coefficient] = {}
+    hull, cdc = _hull(data, src, kind, coefs)
     M_A = None
     damping: dict[str, Coefficient] = {}
     terms: list[tuple[int, int, int, float]] = []
     fins: list[FinSpec] = []
     if kind is HydroModelKind.MANEUVERING:
-        am = check_table(data.get("added_mass"), "added_mass", where, VehicleFileError)
-        check_keys(am, tuple(ADDED_MASS_NAMES), where, "added_mass", VehicleFileError, what="added-mass derivative")
-        M_A = np.zeros((6, 6))
-        for k, (i, j) in ADDED_MASS_NAMES.items():
-            c = _coef(am, k, src, "added_mass", required=i == j)
-            if c is not None:
-                coefs[c.name] = c
-                M_A[i, j] = -c.value
-        if not np.allclose(M_A, M_A.T, rtol=0, atol=1e-12):
-            raise fail(VehicleFileError, where, "added_mass", "expected a symmetric M_A (e.g. Zqdot = Mwdot, "
-                       "Yrdot = Nvdot: an ideal fluid's added mass is), got an asymmetric one")
-        if np.min(np.linalg.eigvalsh(M_A)) <= 0.0:
-            raise fail(VehicleFileError, where, "added_mass", "expected a positive definite M_A, got one that is not")
-        for k, ent in (data.get("damping") or {}).items():
-            comp, i, j = _parse_term(k, src)
-            c = _coef({k: ent}, k, src, "damping")
-            coefs[c.name] = c
-            damping[k] = c
-            terms.append((comp, i, j, c.value))
-        fin_list = data.get("fin") or []
-        if not isinstance(fin_list, list):
-            raise fail(VehicleFileError, where, "fin", f"expected an array of tables [[fin]], got {fin_list!r}")
-        for n, ft in enumerate(fin_list):
-            pre = f"fin[{n}]"
-            name = ft.get("name")
-            if not isinstance(name, str) or not name:
-                raise fail(VehicleFileError, where, f"{pre}.name", f"expected a non-empty string, got {name!r}")
-            orient = check_choice(ft.get("orientation"), ("horizontal", "vertical"), f"{pre}.orientation", where,
-                                  VehicleFileError)
-            hinge = ft.get("hinge", "")
-            if not isinstance(hinge, str):
-                raise fail(VehicleFileError, where, f"{pre}.hinge", f"expected a joint name or \"\", got {hinge!r}")
-            vals = {}
-            for key, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("lift_gain", "kg/(m rad)"),
-                              ("lift_slope", "1/rad"), ("stall_angle", "rad"), ("aspect_ratio", "1"),
-                              ("oswald_efficiency", "1"), ("drag_coefficient", "1")):
-                c = _coef(ft, key, src, pre, unit)
-                coefs[c.name] = c
-                vals[key] = c.value
-            for key, lo_open in (("lift_slope", True), ("stall_angle", True), ("aspect_ratio", True),
-                                 ("oswald_efficiency", True), ("lift_gain", False), ("drag_coefficient", False)):
-                check_number(vals[key], f"{pre}.{key}.value", where, Rule(0.0, lo_open=lo_open), VehicleFileError)
-            fins.append(FinSpec(name=name, orientation=orient, hinge=hinge, x_m=vals["x"], y_m=vals["y"],
-                                z_m=vals["z"], lift_gain_kg_per_m=vals["lift_gain"],
-                                lift_slope_per_rad=vals["lift_slope"], stall_rad=vals["stall_angle"],
-                                aspect_ratio=vals["aspect_ratio"],
-                                oswald_efficiency=vals["oswald_efficiency"],
-                                drag_coefficient=vals["drag_coefficient"]))
-    elif any(k in data for k in ("added_mass", "damping", "fin")):
-        extra = next(k for k in ("added_mass", "damping", "fin") if k in data)
-        raise fail(VehicleFileError, where, extra, "expected no such table for an 'ellipsoid' vehicle (its "
-                   "hydrodynamics come from the MJCF's fluid geoms; [added_mass], [damping] and [[fin]] are for "
-                   "'maneuvering'), got one")
-    prop = None
-    if "propulsion" in data:
-        try:
-            prop = PropellerParams.from_table(data["propulsion"], str(src))
-        except ValueError as exc:
-            raise VehicleFileError(str(exc)) from None
+        M_A = _added_mass(data, src, coefs)
+        damping, terms = _damping(data, src, coefs)
+        fins = _fins(data, src, coefs)
+    else:
+        _no_maneuvering_tables(data, src)
     return HydroModel(kind=kind, added_mass_frd=M_A, damping=damping, damping_terms=tuple(terms),
                       hull=hull, cross_flow_drag_coefficient=cdc.value, fins=tuple(fins), source=src,
-                      coefficients=coefs, propulsion=prop)
+                      coefficients=coefs, propulsion=_propulsion(data, src))

@@ -68,6 +68,115 @@ def _semi_axes(geom_type: int, size: np.ndarray) -> np.ndarray:
     return np.array(size[:3], dtype=float)
 
 
+def _body_id(m, root_body: str | int) -> int:
+    bid = root_body if isinstance(root_body, int) else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, root_body)
+    if bid < 0:
+        raise ValueError(f"root_body: no body {root_body!r}")
+    return bid
+
+
+def _reference_data(m, bid: int) -> mujoco.MjData:
+    """Data at the reference configuration: ``qpos0`` with the free joint of body ``bid`` at
+    identity attitude; kinematics and CoM positions computed."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    fj = int(m.body_jntadr[bid])
+    qa = int(m.jnt_qposadr[fj])
+    d.qpos[qa + 3:qa + 7] = [1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    return d
+
+
+def _in_subtree(m, b: int, bid: int) -> bool:
+    """Whether body ``b`` is ``bid`` or one of its descendants."""
+    while b > 0:
+        if b == bid:
+            return True
+        b = int(m.body_parentid[b])
+    return False
+
+
+def _plane_hinge(m, d: mujoco.MjData, bid: int, plane_joint: str | None, plane_body: str | None,
+                 ) -> tuple[int, int, np.ndarray]:
+    """(plane body id or -1, plane_sign, hinge position (3,) m FRD about O) of the stern plane
+    (see :func:`geometry_from_model`'s ``plane_joint`` and ``plane_body``)."""
+    R_WB, p_WB = d.xmat[bid].reshape(3, 3), d.xpos[bid]
+    if plane_joint is not None:
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, plane_joint)
+        if jid < 0:
+            raise ValueError(f"plane_joint: no joint {plane_joint!r}")
+        plane_bid = int(m.jnt_bodyid[jid])
+        axis_W, anchor_W = d.xaxis[jid].copy(), d.xanchor[jid].copy()
+    elif plane_body is not None:
+        plane_bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, plane_body)
+        if plane_bid < 0:
+            raise ValueError(f"plane_body: no body {plane_body!r}")
+        axis_W = d.xmat[plane_bid].reshape(3, 3)[:, 1].copy()
+        anchor_W = d.xpos[plane_bid].copy()
+    else:
+        plane_bid, axis_W, anchor_W = -1, R_WB[:, 1].copy(), p_WB.copy()
+    axis_frd = frames.vec_mj_to_ned(R_WB.T @ axis_W)
+    if abs(abs(axis_frd[1]) - 1.0) > 1e-6:
+        raise ValueError(f"plane_joint: hinge axis {axis_frd} (FRD) is not along body y")
+    return plane_bid, int(np.sign(axis_frd[1])), frames.vec_mj_to_ned(R_WB.T @ (anchor_W - p_WB))
+
+
+def _fluid_geom(m, d: mujoco.MjData, g: int, bid: int, plane_sign: int, hinge_frd: np.ndarray,
+                ) -> FluidEllipsoid:
+    """Geom ``g`` as a :class:`FluidEllipsoid` in FRD about O (body ``bid``'s origin): its
+    axes permuted to the body axes (ValueError if it is not aligned with them up to
+    90-degree turns), virtual masses and inertias times the density (``geom_fluid``)."""
+    R_WB, p_WB = d.xmat[bid].reshape(3, 3), d.xpos[bid]
+    rho = float(m.opt.density)
+    R_Bg = R_WB.T @ d.geom_xmat[g].reshape(3, 3)
+    R_bg = frames.S @ R_Bg  # geom axes expressed in FRD
+    perm = np.abs(R_bg)
+    if not np.allclose(perm, np.round(perm), atol=1e-6):
+        raise ValueError(f"geom {g}: not aligned with the body axes (R_bg = {R_bg.round(4)})")
+    P = np.round(perm)  # P[i, k] = 1 when geom axis k lies along body axis i
+    semi_g = _semi_axes(m.geom_type[g], m.geom_size[g])
+    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+    return FluidEllipsoid(
+        name=name,
+        semi_axes_m=P @ semi_g,
+        position_m=frames.vec_mj_to_ned(R_WB.T @ (d.geom_xpos[g] - p_WB)),
+        fluidcoef=m.geom_fluid[g, 1:6].copy(),
+        added_mass_kg=P @ (rho * m.geom_fluid[g, 6:9]),
+        added_inertia_kgm2=P @ (rho * m.geom_fluid[g, 9:12]),
+        plane_sign=plane_sign,
+        hinge_position_m=hinge_frd,
+    )
+
+
+def _rigid_body(m, d: mujoco.MjData, bid: int, buoyancy_N: float | None) -> RigidBodyLongitudinal:
+    """The rigid body of body ``bid``'s subtree about O, FRD: mass, CG and pitch inertia
+    I_yy,O = sum(e_y' I_b e_y + m_b |r_b,perp|^2) (parallel axes about body y through O)."""
+    R_WB, p_WB = d.xmat[bid].reshape(3, 3), d.xpos[bid]
+    mass = 0.0
+    first = np.zeros(3)
+    iyy = 0.0
+    e_y_W = R_WB @ frames.vec_ned_to_mj(np.array([0.0, 1.0, 0.0]))
+    for b in range(1, m.nbody):
+        if not _in_subtree(m, b, bid):
+            continue
+        mb = float(m.body_mass[b])
+        r_W = d.xipos[b] - p_WB
+        R_i = d.ximat[b].reshape(3, 3)
+        I_W = R_i @ np.diag(m.body_inertia[b]) @ R_i.T
+        mass += mb
+        first += mb * r_W
+        r_perp = r_W - (r_W @ e_y_W) * e_y_W
+        iyy += float(e_y_W @ I_W @ e_y_W) + mb * float(r_perp @ r_perp)
+    cg_frd = frames.vec_mj_to_ned(R_WB.T @ (first / mass))
+    gmag = float(np.linalg.norm(m.opt.gravity))
+    return RigidBodyLongitudinal(
+        mass_kg=mass, cg_m=tuple(cg_frd), iyy_o_kgm2=iyy,
+        buoyancy_N=mass * gmag if buoyancy_N is None else float(buoyancy_N),
+        cb_m=(0.0, 0.0, 0.0), gravity_mps2=gmag,
+    )
+
+
 def geometry_from_model(m, root_body: str | int = "auv", plane_joint: str | None = "stern_plane",
                         buoyancy_N: float | None = None, plane_body: str | None = None,
                         ) -> VehicleGeometry:
@@ -89,95 +198,16 @@ def geometry_from_model(m, root_body: str | int = "auv", plane_joint: str | None
         buoyancy_N: buoyancy at full submergence, N; default ``m g`` (neutral).
         plane_body: name of the plane's body when ``plane_joint`` is None.
     """
-    bid = root_body if isinstance(root_body, int) else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, root_body)
-    if bid < 0:
-        raise ValueError(f"root_body: no body {root_body!r}")
+    bid = _body_id(m, root_body)
     rho = float(m.opt.density)
     if rho <= 0:
         raise ValueError("m.opt.density: must be positive for the fluid model")
-    d = mujoco.MjData(m)
-    d.qpos[:] = m.qpos0
-    fj = int(m.body_jntadr[bid])
-    qa = int(m.jnt_qposadr[fj])
-    d.qpos[qa + 3:qa + 7] = [1.0, 0.0, 0.0, 0.0]
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    R_WB = d.xmat[bid].reshape(3, 3)
-    p_WB = d.xpos[bid].copy()
-    if plane_joint is not None:
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, plane_joint)
-        if jid < 0:
-            raise ValueError(f"plane_joint: no joint {plane_joint!r}")
-        plane_bid = int(m.jnt_bodyid[jid])
-        axis_W, anchor_W = d.xaxis[jid].copy(), d.xanchor[jid].copy()
-    elif plane_body is not None:
-        plane_bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, plane_body)
-        if plane_bid < 0:
-            raise ValueError(f"plane_body: no body {plane_body!r}")
-        axis_W = d.xmat[plane_bid].reshape(3, 3)[:, 1].copy()
-        anchor_W = d.xpos[plane_bid].copy()
-    else:
-        plane_bid, axis_W, anchor_W = -1, R_WB[:, 1].copy(), p_WB.copy()
-    axis_frd = frames.vec_mj_to_ned(R_WB.T @ axis_W)
-    if abs(abs(axis_frd[1]) - 1.0) > 1e-6:
-        raise ValueError(f"plane_joint: hinge axis {axis_frd} (FRD) is not along body y")
-    plane_sign = int(np.sign(axis_frd[1]))
-    hinge_frd = frames.vec_mj_to_ned(R_WB.T @ (anchor_W - p_WB))
-
-    def in_subtree(b: int) -> bool:
-        while b > 0:
-            if b == bid:
-                return True
-            b = int(m.body_parentid[b])
-        return False
-
-    geoms = []
-    for g in range(m.ngeom):
-        b = int(m.geom_bodyid[g])
-        if not in_subtree(b) or m.geom_fluid[g, 0] == 0.0:
-            continue
-        R_Bg = R_WB.T @ d.geom_xmat[g].reshape(3, 3)
-        R_bg = frames.S @ R_Bg  # geom axes expressed in FRD
-        perm = np.abs(R_bg)
-        if not np.allclose(perm, np.round(perm), atol=1e-6):
-            raise ValueError(f"geom {g}: not aligned with the body axes (R_bg = {R_bg.round(4)})")
-        P = np.round(perm)  # P[i, k] = 1 when geom axis k lies along body axis i
-        semi_g = _semi_axes(m.geom_type[g], m.geom_size[g])
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-        geoms.append(FluidEllipsoid(
-            name=name,
-            semi_axes_m=P @ semi_g,
-            position_m=frames.vec_mj_to_ned(R_WB.T @ (d.geom_xpos[g] - p_WB)),
-            fluidcoef=m.geom_fluid[g, 1:6].copy(),
-            added_mass_kg=P @ (rho * m.geom_fluid[g, 6:9]),
-            added_inertia_kgm2=P @ (rho * m.geom_fluid[g, 9:12]),
-            plane_sign=plane_sign if b == plane_bid else 0,
-            hinge_position_m=hinge_frd,
-        ))
-    # rigid body of the subtree about O, FRD
-    mass = 0.0
-    first = np.zeros(3)
-    iyy = 0.0
-    e_y_W = R_WB @ frames.vec_ned_to_mj(np.array([0.0, 1.0, 0.0]))
-    for b in range(1, m.nbody):
-        if not in_subtree(b):
-            continue
-        mb = float(m.body_mass[b])
-        r_W = d.xipos[b] - p_WB
-        R_i = d.ximat[b].reshape(3, 3)
-        I_W = R_i @ np.diag(m.body_inertia[b]) @ R_i.T
-        mass += mb
-        first += mb * r_W
-        r_perp = r_W - (r_W @ e_y_W) * e_y_W
-        iyy += float(e_y_W @ I_W @ e_y_W) + mb * float(r_perp @ r_perp)
-    cg_frd = frames.vec_mj_to_ned(R_WB.T @ (first / mass))
-    gmag = float(np.linalg.norm(m.opt.gravity))
-    rigid = RigidBodyLongitudinal(
-        mass_kg=mass, cg_m=tuple(cg_frd), iyy_o_kgm2=iyy,
-        buoyancy_N=mass * gmag if buoyancy_N is None else float(buoyancy_N),
-        cb_m=(0.0, 0.0, 0.0), gravity_mps2=gmag,
-    )
+    d = _reference_data(m, bid)
+    plane_bid, plane_sign, hinge_frd = _plane_hinge(m, d, bid, plane_joint, plane_body)
+    geoms = tuple(_fluid_geom(m, d, g, bid, plane_sign if int(m.geom_bodyid[g]) == plane_bid else 0, hinge_frd)
+                  for g in range(m.ngeom)
+                  if _in_subtree(m, int(m.geom_bodyid[g]), bid) and m.geom_fluid[g, 0] != 0.0)
     # (w, q) added mass about O in FRD from the per-geom sum (same lumping as hydrodynamics)
-    return VehicleGeometry(rigid=rigid, geoms=tuple(geoms), added_mass_wq=lumped_added_mass_wq(geoms),
+    return VehicleGeometry(rigid=_rigid_body(m, d, bid, buoyancy_N), geoms=geoms,
+                           added_mass_wq=lumped_added_mass_wq(geoms),
                            density_kgm3=rho, viscosity=float(m.opt.viscosity))
-
