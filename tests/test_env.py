@@ -138,28 +138,44 @@ class TestConformanceMujoco(_Conformance, absltest.TestCase):
     kind = "mujoco"
 
 
-def test_vehicle_physics_named_accessors_match_the_vehicle() -> None:
-    """The physics' accessors (named bindings through frames) against the vehicle's own
-    marine state (its qpos/qvel addresses), bit for bit, in a moving, pitched, current-swept
-    state; and against a hand conversion of the named MuJoCo coordinates."""
-    plant = build_plant(_scenario("mujoco").with_values({"disturbance.current_ned_mps": [0.2, -0.1, 0.05]}))
+def test_vehicle_physics_state_against_dm_control_named_bindings() -> None:
+    """The physics' state record and accessors (the vehicle's one reading: MuJoCo's named
+    joint views through frames.marine_state_from_mj) against an independent reading written
+    here: dm_control's named bindings converted by the composed frames functions, in a
+    moving, pitched, current-swept state; and at a known pose (the start: depth and pitch
+    as set)."""
+    current = np.array([0.2, -0.1, 0.05])
+    plant = build_plant(_scenario("mujoco").with_values({"disturbance.current_ned_mps": current.tolist()}))
     physics = plant.physics
     assert isinstance(physics, VehiclePhysics)
     plant.reset(np.array([0.05, 0.0, 0.0, 20.0]), 0.0)
-    plant.advance(0.2, 1.0, np.array([0.2, -0.1, 0.05]))
-    a, b = physics.marine_state(), plant.vehicle.marine_state()
-    for name in a.__dataclass_fields__:
-        va, vb = getattr(a, name), getattr(b, name)
-        assert np.array_equal(va, vb, equal_nan=True), name
-    # by hand: MuJoCo z up -> depth down; the hinge angle is delta; body x velocity rel. water
-    qpos = physics.named.data.qpos["auv_root"]
-    assert physics.depth_m() == -qpos[2]
-    assert physics.plane_angle_rad() == physics.named.data.qpos["stern_plane"][0]
-    R_nb = frames.rotmat_from_quat_wxyz(physics.quat_nb_wxyz())
-    v_rel_ned = frames.vec_mj_to_ned(physics.named.data.qvel["auv_root"][:3]) - np.array([0.2, -0.1, 0.05])
-    assert physics.surge_mps() == pytest.approx((R_nb.T @ v_rel_ned)[0], abs=1e-12)
-    assert physics.heave_mps() == pytest.approx((R_nb.T @ v_rel_ned)[2], abs=1e-12)
-    assert physics.pitch_rad() == pytest.approx(frames.quat_ned_to_euler_zyx(physics.quat_nb_wxyz())[1], abs=1e-15)
+    start = physics.marine_state()
+    trim = plant.vehicle.trim(physics.speed_mps, 20.0)
+    assert start.z == pytest.approx(20.0, abs=1e-12)
+    assert start.theta == pytest.approx(trim.pitch_rad + 0.05, abs=1e-12)
+    assert start.delta == trim.delta_rad and start.t == 0.0
+    plant.advance(0.2, 1.0, current)
+    s = physics.marine_state()
+    qpos, qvel = physics.named.data.qpos["auv_root"], physics.named.data.qvel["auv_root"]
+    q_nb = frames.quat_mj_to_ned(qpos[3:7])
+    R_nb = frames.rotmat_from_quat_wxyz(q_nb)
+    uvw = R_nb.T @ (frames.vec_mj_to_ned(qvel[:3]) - current)
+    pqr = frames.body_rates_mj_to_frd(qvel[3:6])
+    euler = frames.quat_ned_to_euler_zyx(q_nb)
+    np.testing.assert_allclose(s.position_ned_m, frames.pos_mj_to_ned(qpos[:3]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s.quat_nb_wxyz, q_nb, rtol=0, atol=1e-15)
+    np.testing.assert_allclose([s.u, s.v, s.w], uvw, rtol=0, atol=1e-12)
+    np.testing.assert_allclose([s.p, s.q, s.r], pqr, rtol=0, atol=1e-12)
+    np.testing.assert_allclose([s.phi, s.theta, s.psi], euler, rtol=0, atol=1e-12)
+    assert s.z == -qpos[2]
+    assert s.delta == physics.named.data.qpos["stern_plane"][0]
+    assert s.t == physics.data.time == pytest.approx(1.0)
+    assert s.delta_cmd == 0.2
+    # the accessors are the record's fields
+    assert (physics.depth_m(), physics.pitch_rad(), physics.heave_mps(), physics.surge_mps(),
+            physics.pitch_rate_rad_s(), physics.plane_angle_rad()) == (s.z, s.theta, s.w, s.u, s.q, s.delta)
+    np.testing.assert_array_equal(physics.position_ned_m(), s.position_ned_m)
+    np.testing.assert_array_equal(physics.quat_nb_wxyz(), s.quat_nb_wxyz)
     assert physics.timestep() == plant.vehicle.dt
 
 
