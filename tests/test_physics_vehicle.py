@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from auvsim.paths import MODELS_SCENE
 from auvsim.plant.hydrodynamics import submerged_fraction
 from auvsim.plant.vehicle import Vehicle, VehicleDiverged, VehicleVariant
 
@@ -295,6 +296,23 @@ def test_native_stepper_is_bit_identical_to_python_kernel() -> None:
         v.reset_rest(depth_m=0.02)
         v.step(200)
     np.testing.assert_array_equal(v_nat.data.qpos, v_py.data.qpos)
+
+
+def test_level_circle_surface_native_equals_python_kernel() -> None:
+    """A scene without hydro.toml has no hull sections: its free surface is the level circle
+    of the hull radius (the Python kernel's ``_level_circle``, the C kernel's own branch).
+    Through the surface and back under, the two kernels agree bit for bit."""
+    scene = MODELS_SCENE
+    v_nat, v_py = Vehicle(scene=scene), Vehicle(scene=scene, native=False)
+    if not v_nat.native:
+        pytest.skip("no C compiler: the native stepper is unavailable (Python path in use)")
+    assert v_py.hydro_model is None and not v_py.native
+    for v in (v_nat, v_py):
+        v.reset_rest(depth_m=0.02, pitch_rad=0.1)  # partly out of the water
+        v.step(300)
+    assert -v_py.data.qpos[2] > max(v_py.hull_semi_axes_m[1:])  # it went under: both branches ran
+    np.testing.assert_array_equal(v_nat.data.qpos, v_py.data.qpos)
+    np.testing.assert_array_equal(v_nat.data.qvel, v_py.data.qvel)
 
 
 def test_positive_plane_gives_nose_up_moment() -> None:
