@@ -285,15 +285,12 @@ def _added_mass_coriolis(A: list[float], u: float, v: float, w: float, p: float,
             -((p * H1 - q * H0) + (u * P1 - v * P0))]
 
 
-_sqrt, _atan2, _sin, _fabs = math.sqrt, math.atan2, math.sin, math.fabs
-
-
 def _add_fin_forces(t: list[float], fins: list[tuple], u: float, v: float, w: float, p: float, q: float,
                     r: float, qpos) -> None:
     """Add every lifting surface's force and moment about o to ``t`` [X..N]: the local
     velocity v_r + omega x r_f, the incidence less the hinge angle, C_L linear to stall then
     as sin(2 alpha), C_D = C_D0 + k C_L^2, lift and drag of 1/2 rho S |v| v."""
-    sqrt, atan2, sin, fabs = _sqrt, _atan2, _sin, _fabs
+    sqrt, atan2, sin, fabs = math.sqrt, math.atan2, math.sin, math.fabs
     for (xf, yf, zf, vert, hrs, cla, a_s, k_i, cd0, hq, hg, s2s) in fins:
         ua = u + q * zf - r * yf
         if vert:
