@@ -271,14 +271,13 @@ def _added_mass_coriolis(A: list[float], u: float, v: float, w: float, p: float,
                          ) -> list[float]:
     """-C_A(nu_r) nu_r of the added mass, [X..N] (Fossen 2021 ch. 6, [P; H] = M_A nu_r):
     ``-[omega x P; omega x H + v x P]``; ``A`` is M_A (6, 6) row-major."""
-    nu = (u, v, w, p, q, r)
-    PH = []
-    for i in range(6):
-        acc = 0.0
-        for j in range(6):
-            acc += A[i * 6 + j] * nu[j]
-        PH.append(acc)
-    P0, P1, P2, H0, H1, H2 = PH
+    # [P; H] = M_A nu, each row summed left to right from 0.0 (the C kernel's loop, bit for bit)
+    P0 = 0.0 + A[0] * u + A[1] * v + A[2] * w + A[3] * p + A[4] * q + A[5] * r
+    P1 = 0.0 + A[6] * u + A[7] * v + A[8] * w + A[9] * p + A[10] * q + A[11] * r
+    P2 = 0.0 + A[12] * u + A[13] * v + A[14] * w + A[15] * p + A[16] * q + A[17] * r
+    H0 = 0.0 + A[18] * u + A[19] * v + A[20] * w + A[21] * p + A[22] * q + A[23] * r
+    H1 = 0.0 + A[24] * u + A[25] * v + A[26] * w + A[27] * p + A[28] * q + A[29] * r
+    H2 = 0.0 + A[30] * u + A[31] * v + A[32] * w + A[33] * p + A[34] * q + A[35] * r
     return [-(q * P2 - r * P1), -(r * P0 - p * P2), -(p * P1 - q * P0),
             -((q * H2 - r * H1) + (v * P2 - w * P1)),
             -((r * H0 - p * H2) + (w * P0 - u * P2)),
