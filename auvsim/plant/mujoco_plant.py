@@ -34,7 +34,7 @@ from auvsim.plant.physics import VehiclePhysics, n_sub_steps
 from auvsim.plant.state import MarineState
 from auvsim.plant.plants import LinearPlant
 from auvsim.config.scenario import PlantSpec, Scenario, ScenarioError
-from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicle import PLANE_HINGE, Vehicle, VehicleVariant
 from auvsim.plant.vehicles import DEFAULT_VEHICLE
 
 
@@ -151,10 +151,6 @@ _GEOM_KIND: dict[int, ShapeKind] = {
     int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
     int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
 }
-
-
-#: Name of the stern-plane hinge joint in models/auv.xml.
-PLANE_HINGE = "stern_plane"
 
 
 @functools.lru_cache(maxsize=1)

@@ -52,14 +52,15 @@ from auvsim.plant.vehicles import (DEFAULT_VEHICLE, HydroModel, HydroModelKind, 
 from mpc.schema import ConfigError, rule, validate
 
 __all__ = ["Vehicle", "VehicleVariant", "VehicleDiverged", "TimestepError", "MarineState", "Trim",
-           "DEFAULT_SCENE", "MAX_TIMESTEP_S"]
+           "DEFAULT_SCENE", "MAX_TIMESTEP_S", "PLANE_HINGE"]
 
 #: The default vehicle's scene (models/<DEFAULT_VEHICLE>/scene.xml).
 DEFAULT_SCENE: Path = vehicle_dir(DEFAULT_VEHICLE) / "scene.xml"
 
 _BODY = "auv"
 _HULL = "hull"
-_HINGE = "stern_plane"
+#: Name of the stern-plane hinge joint in the vehicles' MJCF (models/<name>/model.xml).
+PLANE_HINGE = "stern_plane"
 _PLANE_BODY = "stern_plane"
 _SERVO = "stern_plane_servo"
 _THRUSTER = "thruster"
@@ -398,7 +399,7 @@ class Vehicle:
         self._hull = m.geom(_HULL).id
         self._free_joint = int(m.body_jntadr[self._body])  # the vehicle body's own (free) joint
         free = d.joint(self._free_joint)
-        hinge = d.joint(_HINGE)
+        hinge = d.joint(PLANE_HINGE)
         self._servo = m.actuator(_SERVO).id
         self._thruster = m.actuator(_THRUSTER).id
         self._servo_act = int(m.actuator_actadr[self._servo])
