@@ -61,6 +61,8 @@ _new = object.__new__
 _set = object.__setattr__          # ControlStep is frozen: records are filled once, here
 _perf = time.perf_counter
 _SOLVED = Outcome.SOLVED
+_INFEASIBLE = Outcome.INFEASIBLE
+_hypot = math.hypot
 _ST_SOLVED = QPStatus.SOLVED
 _ST_UNC = QPStatus.UNCONSTRAINED
 _ST_FB = QPStatus.SOLVED_EXACT_FALLBACK
@@ -100,21 +102,25 @@ class _Base:
         self._nm = qp.n_moves
         nc, nw, nz = qp.nc, qp.nw, qp.nz
         ny, nxa = self.ny, est.nxa
-        # s = [y (nc); e (ny); w (nw); z (nz); u (nu)]: duals, innovation, parameters, QP
-        # variables, applied input (see the module docstring).
+        # s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]: duals, innovation, parameters, QP
+        # variables, applied input, and the QP vectors k = K w of the step's parameter map
+        # (MPC: [g; l; u; c], see MPC._parameter_map; none for AnalyticMPC), so that the
+        # certificate's stationarity map reads z and g in one slice (module docstring).
         self._o_e = nc
         self._o_w = o_w = nc + ny
         self._o_z = o_z = o_w + nw
         self._o_u = o_u = o_z + nz
-        self._s = np.zeros(o_u + nu)
+        self._K = self._parameter_map()
+        nk = 0 if self._K is None else self._K.shape[0]
+        self._s = np.zeros(o_u + nu + nk)
+        self._k = self._s[o_u + nu:]               # K w
         self._y = self._s[:nc]                     # views into s
         self._ew = self._s[nc:o_w + nxa]           # [e; xa[k|k]], the estimator's output
         self._w = self._s[o_w:o_z]
         self._z = self._s[o_z:o_u]
         self._wz = self._s[o_w:o_u]                # [w; z]
         self._ewz = self._s[nc:o_u]                # [e; w; z]: what the finite check reads
-        self._ones = np.ones(o_u - nc)
-        self._rec = self._s[nc:]                   # [e; w; z; u]: one copy per step record
+        self._rec = self._s[nc:o_u + nu]           # [e; w; z; u]: one copy per step record
         self._w[qp.w_one] = 1.0
         self._wr = self._w[qp.w_r]                 # views into w
         self._wv = self._w[qp.w_v]
@@ -141,7 +147,9 @@ class _Base:
             Tx[:, v0:v0 + self.nv] = est.Bva
             self._Tx = np.ascontiguousarray(Tx)
         self._layout = _RecordLayout(self)
-        self._u_prev = self._s[o_u:]               # u(k-1) until the step writes u(k) here
+        self._u_prev = self._s[o_u:o_u + nu]       # u(k-1) until the step writes u(k) here
+        self._wu = self._w[qp.w_u]                 # u(k-1) in w; the step carries u(k) over
+        self._i_wu = o_w + qp.w_u.start if nu == 1 else -1   # ... as one scalar when nu = 1
         self._y_shape = (ny,)
         self._x_shape = (self.nx,)
         self._r_shape = (ny,) if qp.w_r.stop - qp.w_r.start == ny else None
@@ -168,6 +176,7 @@ class _Base:
                 raise ValueError(f"x0: expected {self.nx} finite values, got {x0!r}")
             x0 = xs.reshape(self.nx)
         self._u_prev[:] = 0.0 if u_prev is None else np.asarray(u_prev, float).reshape(self.nu)
+        self._wu[:] = self._u_prev
         self.estimator.reset(x0)
         self._reset_solver()
 
@@ -198,6 +207,10 @@ class _Base:
     def _reset_solver(self) -> None:  # overridden
         pass
 
+    def _parameter_map(self) -> np.ndarray | None:  # overridden
+        """The (nk, nw) map K whose K w the step writes at s's tail, or None."""
+        return None
+
     @property
     def u_prev(self) -> np.ndarray:
         """Last applied input (nu,), a copy."""
@@ -217,8 +230,8 @@ class _Base:
 
     # ------------------------------------------------------------------ inputs
     def _load(self, y_meas, r_preview, v_preview, x_meas) -> None:
-        """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], u(k-1),
-        r, v).
+        """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], r, v;
+        u(k-1) is already in w, written by the previous step or reset).
 
         Raises ValueError naming the array for a wrong shape, a non-finite entry or an
         array the model has no use for; the estimator's prior is not changed then. The
@@ -227,16 +240,9 @@ class _Base:
         """
         y = y_meas
         if type(y) is not np.ndarray or y.dtype is not _F8 or y.shape != self._y_shape:
-            y = _as_float(y_meas, "y_meas")
-            if y.shape != self._y_shape:
-                raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
-                                 f"got {y.shape}")
+            y = self._checked_measurement(y_meas)
         if x_meas is not None:
-            if np.shape(x_meas) != self._x_shape:
-                raise ValueError(f"x_meas: expected shape {self._x_shape} (states {self.model.state_names}), "
-                                 f"got {np.shape(x_meas)}")
-            if self._full_state:
-                x_meas = _as_float(x_meas, "x_meas")
+            x_meas = self._checked_state(x_meas)
         r = r_preview
         if type(r) is np.ndarray and r.shape == self._r_shape and r.dtype is _F8:
             self._wr[:] = r                            # r(k), held by the QP (the toolbox)
@@ -244,16 +250,31 @@ class _Base:
             self._load_reference(r_preview)
         if v_preview is not None or self.nv:
             self._load_disturbance(v_preview)
-        w = self._w
         self.estimator.correct(y, x_meas, self._ew)   # [e; xa[k|k]] into s
-        w[self._w_u] = self._u_prev
         # One finiteness test for everything e and w are made of (y, x_meas, r, v): a NaN or
         # inf anywhere makes the sum non-finite. The estimator's prior has not moved yet.
-        if not math.isfinite(_dot(self._ones, self._ewz)):
-            for name, a in (("y_meas", y), ("x_meas", x_meas), ("r_preview", self._wr), ("v_preview", self._wv)):
-                if a is not None and not np.isfinite(a).all():
-                    raise ValueError(f"{name}: must be finite, got {np.asarray(a).tolist()}")
-            raise ValueError("y_meas: the estimate is not finite")  # pragma: no cover
+        if not math.isfinite(sum(self._ewz.tolist())):
+            self._raise_not_finite(y, x_meas)
+
+    def _checked_measurement(self, y_meas) -> np.ndarray:
+        y = _as_float(y_meas, "y_meas")
+        if y.shape != self._y_shape:
+            raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
+                             f"got {y.shape}")
+        return y
+
+    def _checked_state(self, x_meas) -> np.ndarray:
+        if np.shape(x_meas) != self._x_shape:
+            raise ValueError(f"x_meas: expected shape {self._x_shape} (states {self.model.state_names}), "
+                             f"got {np.shape(x_meas)}")
+        return _as_float(x_meas, "x_meas") if self._full_state else x_meas
+
+    def _raise_not_finite(self, y: np.ndarray, x_meas: np.ndarray | None) -> None:
+        """The ValueError naming the first run-time array with a NaN or inf."""
+        for name, a in (("y_meas", y), ("x_meas", x_meas), ("r_preview", self._wr), ("v_preview", self._wv)):
+            if a is not None and not np.isfinite(a).all():
+                raise ValueError(f"{name}: must be finite, got {np.asarray(a).tolist()}")
+        raise ValueError("y_meas: the estimate is not finite")  # pragma: no cover
 
     def _load_reference(self, r_preview) -> None:
         ny, p = self.ny, self.p
@@ -298,6 +319,11 @@ class _Base:
             _dot(self._Tx, self._wz, out=self._prior)
         rec = _new(_PlannedStep)
         _set(rec, "_r", self._rec.copy())
+        if self._i_wu >= 0:                            # u(k) becomes the next step's u(k-1)
+            s = self._s
+            s[self._i_wu] = s[self._o_u]
+        else:
+            self._wu[:] = self._u_prev
         _set(rec, "_l", self._layout)
         _set(rec, "_plan", None)
         _set(rec, "_m", (eps, status, iters, t_solve,
@@ -396,6 +422,22 @@ def _as_float(a, name: str) -> np.ndarray:
         raise ValueError(f"{name}: expected an array of numbers, got {a!r}") from None
 
 
+def _certificate_rows(qp: CondensedQP, Nm: np.ndarray) -> np.ndarray:
+    """(rows, nw) map from w to the violations [A z0 - u; l - A z0] of the rows with a bound
+    (none-bounds and the slack row eps >= 0 left out) by z0 = [dU0; 0], dU0 = Nm g_m(w) =
+    -Hm^-1 g_m(w): the unconstrained minimiser satisfies every row iff all are <= 0. The map
+    is the product of the step's own maps (K's g, l and u rows, A), so its values equal the
+    step's A z0 - u up to rounding (~1e-16 of the rows' size)."""
+    nm, nc = qp.n_moves, qp.nc
+    Ku, Kl = qp.K[qp.u_rows], qp.K[qp.l_rows]
+    Az0 = qp.A[:, :nm] @ (Nm @ qp.K[qp.g_rows][:nm])          # (nc, nw): w -> A z0
+    hi = np.isfinite(qp.u0)
+    lo = np.isfinite(qp.l0)
+    if qp.has_slack:
+        lo[nc - 1] = False                                     # eps = 0 meets eps >= 0
+    return np.vstack([Az0[hi] - Ku[hi], Kl[lo] - Az0[lo]])
+
+
 class MPC(_Base):
     """Constrained linear MPC (paper eq. 6-9), one QP per sample.
 
@@ -422,25 +464,20 @@ class MPC(_Base):
         self.backend = name
         super().__init__(model, config)
         qp = self.qp
-        nglu = qp.nz + 2 * qp.nc
-        self._K = np.ascontiguousarray(qp.K[:nglu])                 # K w = [g; l; u]
-        self._glu = np.zeros(nglu)
-        self._g, self._l, self._u = self._glu[qp.g_rows], self._glu[qp.l_rows], self._glu[qp.u_rows]
-        # The unconstrained certificate (step 4, module docstring): with eps = 0 the moves'
-        # unconstrained minimiser dU0 = -Hm^-1 g_m; if it satisfies every row (the KKT
-        # check's primal map, mpc.kkt) it is the QP's optimum. Not for the "dense"
-        # reference, which always solves.
         nm = qp.n_moves
-        Kg = qp.K[qp.g_rows]
-        self._certify = (name != "dense" and qp.has_slack and nm > 0 and not np.any(qp.H[:nm, nm:])
-                         and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
-        # (Certified only if the slack is decoupled from the moves and its linear cost is a
-        # constant >= 0: then eps = 0 minimises it too, with the dual -g_eps on eps >= 0;
-        # complementarity holds with zero duals elsewhere, and the stationarity residual
-        # Hm dU0 + g_m, zero up to rounding, is computed and reported as the KKT residual.)
-        self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
-        self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        nglu = qp.nz + 2 * qp.nc
+        k = self._k                                    # K w = [g; l; u; c] (_parameter_map)
+        self._g, self._l, self._u = k[qp.g_rows], k[qp.l_rows], k[qp.u_rows]
+        self._c = k[nglu:]
         self._gm = self._g[:nm]
+        # The certificate's stationarity residual Hm dU0 + g_m, one mat-vec on the slice
+        # [dU0; eps; u; g_m] of s.
+        o_z, o_g = self._o_z, self._o_u + self.nu
+        Mst = np.zeros((nm, o_g + nm - o_z))
+        Mst[:, :nm] = self._Hm
+        Mst[:, o_g - o_z:] = np.eye(nm)
+        self._Mst = Mst
+        self._zg = self._s[o_z:o_g + nm]
         self._r0 = np.zeros(nm)
         self._nm = nm
         self._s_eps = qp.slack_scale
@@ -448,6 +485,7 @@ class MPC(_Base):
         self._kkt = KKTCheck(qp.H, qp.A, qp.K[qp.g_rows], qp.K[qp.l_rows], qp.K[qp.u_rows],
                              gap=self.ny, tail=self.nu)
         self._slack_row = qp.nc - 1 if qp.has_slack else -1        # the eps >= 0 row
+        self._s_kkt = self._s[:self._o_u + self.nu]   # [y; e; w; z; u], what the check reads
         self._zm = self._z[:nm]
         # A representative linear term for OSQP's cost scaling: a unit reference error on
         # every output from rest.
@@ -467,6 +505,26 @@ class MPC(_Base):
         self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
 
+    def _parameter_map(self) -> np.ndarray:
+        """K with K w = [g; l; u; c]: the QP's vectors (mpc.qp) and c, the rows' violations by
+        the unconstrained certificate's z0 = [dU0; 0] (step 4a, module docstring).
+
+        Certified only if the slack is decoupled from the moves and its linear cost is a
+        constant >= 0: then eps = 0 minimises it too, with the dual -g_eps on eps >= 0;
+        complementarity holds with zero duals elsewhere, and the stationarity residual
+        Hm dU0 + g_m, zero up to rounding, is computed and reported as the KKT residual.
+        Not for the "dense" reference, which always solves.
+        """
+        qp = self.qp
+        nm = qp.n_moves
+        Kg = qp.K[qp.g_rows]
+        self._certify = bool(self.backend != "dense" and qp.has_slack and nm > 0 and not np.any(qp.H[:nm, nm:])
+                             and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
+        self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
+        self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        Kc = _certificate_rows(qp, self._Nm) if self._certify else np.zeros((0, qp.nw))
+        return np.ascontiguousarray(np.vstack([qp.K[:qp.nz + 2 * qp.nc], Kc]))
+
     def _reset_solver(self) -> None:
         # Fresh solver state: a run after reset() is bit-identical to a run on a new controller.
         if hasattr(self, "_primary"):             # not yet built during _Base.__init__
@@ -481,7 +539,7 @@ class MPC(_Base):
         """One sample; see the class docstring. The returned arrays are not shared."""
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
-        _dot(self._K, self._w, out=self._glu)           # [g; l; u] = K w
+        _dot(self._K, self._w, out=self._k)             # [g; l; u; c] = K w
         self._stepped = True
         status, iters, t_solve, kkt, n_active = self._solve(self._g, self._l, self._u)
         if status is not _ST_SOLVED and not status.ok:  # infeasible: hold u(k-1)
@@ -497,7 +555,7 @@ class MPC(_Base):
         active constraint rows (the eps >= 0 row not counted)."""
         self._y[:] = sol.y
         self._z[:] = sol.x
-        kkt, active = self._kkt.residual(self._s, g)
+        kkt, active = self._kkt.residual(self._s_kkt, g)
         n_active = active.size
         if n_active and active[-1] == self._slack_row:
             n_active -= 1
@@ -507,31 +565,39 @@ class MPC(_Base):
                ) -> tuple[QPStatus, int, float, float, int]:
         """(status, iterations, solver time, KKT residual, active rows) of the answer now in
         s (see the module docstring, step 4); a status that is not ok means hold."""
-        if self._certify:
-            _dot(self._Nm, self._gm, out=self._zm)     # z = [dU0; 0]
-            self._z[-1] = 0.0
-            if self._kkt.primal(self._s) <= 0.0:       # dU0 feasible: the exact optimum
-                r = self._r0                           # stationarity Hm dU0 + g_m, computed
-                _dot(self._Hm, self._zm, out=r)
-                r += self._gm
-                self._code = self._polish = 0
-                return _ST_SOLVED, 0, 0.0, math.sqrt(_dot(r, r)) / (1.0 + math.sqrt(_dot(g, g))), 0
+        if self._certify and (not self._c.size or _max(self._c) <= 0.0):
+            return self._certified(g)
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
-        iters, t_solve = sol.iterations, sol.solve_time_s
         if sol.outcome is _SOLVED:
             kkt, n_active = self._verify(sol, g)
             if kkt <= self._primary.kkt_tol:
-                return _ST_SOLVED, iters, t_solve, kkt, n_active
-        elif sol.outcome is Outcome.INFEASIBLE and self._primary_exact:
-            return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
+                return _ST_SOLVED, sol.iterations, sol.solve_time_s, kkt, n_active
+        elif sol.outcome is _INFEASIBLE and self._primary_exact:
+            return QPStatus.INFEASIBLE, sol.iterations, sol.solve_time_s, math.nan, 0
+        return self._fall_back(g, l, u, sol.iterations, sol.solve_time_s)
+
+    def _certified(self, g: np.ndarray) -> tuple[QPStatus, int, float, float, int]:
+        """Step 4a: z = [dU0; 0] into s, SOLVED with no solver call; the reported residual is
+        the stationarity residual |Hm dU0 + g_m| / (1 + |g|) (the rows hold, see c)."""
+        _dot(self._Nm, self._gm, out=self._zm)         # z = [dU0; 0]
+        self._z[-1] = 0.0
+        r = self._r0
+        _dot(self._Mst, self._zg, out=r)               # Hm dU0 + g_m, computed
+        self._code = self._polish = 0
+        return _ST_SOLVED, 0, 0.0, _hypot(*r.tolist()) / (1.0 + _hypot(*g.tolist())), 0
+
+    def _fall_back(self, g: np.ndarray, l: np.ndarray, u: np.ndarray, iters: int, t_solve: float
+                   ) -> tuple[QPStatus, int, float, float, int]:
+        """Step 4b: the exact solvers on the QP the primary fell short on (its iterations and
+        time included)."""
         for fb in self._fallbacks:
             s2 = fb.solve(g, l, u)
             iters += s2.iterations
             t_solve += s2.solve_time_s
-            if s2.outcome is Outcome.INFEASIBLE:
+            if s2.outcome is _INFEASIBLE:
                 return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
-            if s2.outcome is Outcome.SOLVED:
+            if s2.outcome is _SOLVED:
                 kkt, n_active = self._verify(s2, g)
                 if kkt <= KKT_TOL:
                     if hasattr(self._primary, "warm_start"):
@@ -551,7 +617,7 @@ class MPC(_Base):
             c = min(max(up + min(max(d, dmin), dmax), umin), umax) - up
             if c != d:                                 # a rounding sliver
                 z[0] = c
-            self._s[-1] = up + c
+            self._s[self._o_u] = up + c
             return
         dlo, dhi, ulo, uhi = self._hard0
         upv = self._w[self._w_u]

@@ -48,6 +48,7 @@ __all__ = ["KKTCheck"]
 
 _max = np.maximum.reduce      # max of a 1-D array without ndarray.max's Python wrapper
 _dot = np.dot
+_hypot = math.hypot
 
 
 class KKTCheck:
@@ -94,8 +95,8 @@ class KKTCheck:
         r, v = self._r, self._v
         _dot(self._Ms, s, out=r)                  # H z + g + A' y
         _dot(self._Mp, s[nc:], out=v)             # [A z - u; l - A z], <= 0 when feasible
-        c = 1.0 + math.sqrt(_dot(g, g))
-        stat = math.sqrt(_dot(r, r)) / c
+        c = 1.0 + _hypot(*g.tolist())            # 2-norms of the few entries: no numpy call
+        stat = _hypot(*r.tolist()) / c
         prim = float(_max(v))
         y = s[:nc]
         active = y.nonzero()[0]

@@ -67,7 +67,9 @@ class DAQPBackend:
         if m is None:
             m = self._setup(g, l, u)
         else:
-            m.update(f=g, bupper=u, blower=l)     # the vectors only; the LDP form is refreshed
+            # The vectors only (update mask v | d): H's factor is kept, nothing is allocated;
+            # positional (H, f, A, bupper, blower), the keyword parse costs more than the update.
+            m.update(None, g, None, u, l)
         x, _, flag, info = m.solve()
         if flag == _OPTIMAL:
             return QPSolution(x, info["lam"], _SOLVED, 1, info["iterations"], info["solve_time"])
