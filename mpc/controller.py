@@ -104,15 +104,14 @@ class _Base:
         ny, nxa = self.ny, est.nxa
         # s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]: duals, innovation, parameters, QP
         # variables, applied input, and the QP vectors k = K w of the step's parameter map
-        # (MPC: [g; l; u; c], see MPC._parameter_map; none for AnalyticMPC), so that the
+        # (MPC: [g; l; u; c], see MPC._parameter_map; empty for AnalyticMPC), so that the
         # certificate's stationarity map reads z and g in one slice (module docstring).
         self._o_e = nc
         self._o_w = o_w = nc + ny
         self._o_z = o_z = o_w + nw
         self._o_u = o_u = o_z + nz
-        self._K = self._parameter_map()
-        nk = 0 if self._K is None else self._K.shape[0]
-        self._s = np.zeros(o_u + nu + nk)
+        self._K: np.ndarray = self._parameter_map()
+        self._s = np.zeros(o_u + nu + self._K.shape[0])
         self._k = self._s[o_u + nu:]               # K w
         self._y = self._s[:nc]                     # views into s
         self._ew = self._s[nc:o_w + nxa]           # [e; xa[k|k]], the estimator's output
@@ -207,9 +206,9 @@ class _Base:
     def _reset_solver(self) -> None:  # overridden
         pass
 
-    def _parameter_map(self) -> np.ndarray | None:  # overridden
-        """The (nk, nw) map K whose K w the step writes at s's tail, or None."""
-        return None
+    def _parameter_map(self) -> np.ndarray:  # overridden
+        """The (nk, nw) map K whose K w the step writes at s's tail (none here)."""
+        return np.zeros((0, self.qp.nw))
 
     @property
     def u_prev(self) -> np.ndarray:
