@@ -33,9 +33,10 @@ stacked in one buffer, a single map
     [ 0   Kl  -A ]   [z]   [l - A z       ]
 
 gives the stationarity residual and both primal violations (two mat-vecs in the code: the
-lower rows skip the y columns, which are zero there); complementarity is summed over the
-rows with a nonzero dual only (the active set, a few rows), so the whole check is a
-handful of numpy calls on every controller step.
+lower rows skip the y columns, which are zero there, and leave out the sides whose bound is
+none, which cannot be violated); complementarity is summed over the rows with a nonzero
+dual only (the active set, a few rows), so the whole check is a handful of numpy calls on
+every controller step.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ __all__ = ["KKTCheck"]
 _max = np.maximum.reduce      # max of a 1-D array without ndarray.max's Python wrapper
 _dot = np.dot
 _hypot = math.hypot
+_NONE = 1e20                  # a bound at or beyond it is "none" (mpc.qp.QP_INF = 1e30)
 
 
 class KKTCheck:
@@ -76,16 +78,20 @@ class KKTCheck:
         Mp[:, gap:gap + nw + n] = np.block([[-Ku, A], [Kl, -A]])
         self._Ms = np.ascontiguousarray(Ms)                 # s      -> H z + g + A' y
         self._Mp = np.ascontiguousarray(Mp)                 # s[nc:] -> [A z - u; l - A z]
+        # The sides with a bound: a "none" side (+-QP_INF in its K row) can never be violated
+        # (a - 1e30 < 0), so the step's primal map leaves it out; a dual on it is looked up
+        # in the full map (a wrong-sign dual: a residual of order 1e30).
+        bounded = np.abs(np.vstack([Ku, Kl])).max(axis=1, initial=0.0) < _NONE
+        keep = np.flatnonzero(bounded)
+        self._Mpb = np.ascontiguousarray(Mp[keep])          # s[nc:] -> the bounded sides of Mp
+        pos = np.full(2 * nc, -1)
+        pos[keep] = np.arange(keep.size)
+        self._pos: list[int] = pos.tolist()                 # side -> its row of _Mpb, or -1
         self._r = np.empty(n)
-        self._v = np.empty(2 * nc)
+        self._v = np.empty(keep.size)
         self._n, self._nc = n, nc
         w0 = nc + gap
         self.layout = (slice(0, nc), slice(w0, w0 + nw), slice(w0 + nw, w0 + nw + n))
-
-    def primal(self, s: np.ndarray) -> float:
-        """The largest primal violation max(A z - u, l - A z) (<= 0 when z is feasible)."""
-        _dot(self._Mp, s[self._nc:], out=self._v)
-        return float(_max(self._v))
 
     def residual(self, s: np.ndarray, g: np.ndarray) -> tuple[float, np.ndarray]:
         """(max(r_stat, r_prim, r_comp), indices of the rows with a nonzero dual) for the
@@ -94,15 +100,19 @@ class KKTCheck:
         nc = self._nc
         r, v = self._r, self._v
         _dot(self._Ms, s, out=r)                  # H z + g + A' y
-        _dot(self._Mp, s[nc:], out=v)             # [A z - u; l - A z], <= 0 when feasible
+        _dot(self._Mpb, s[nc:], out=v)            # [A z - u; l - A z] on the bounded sides, <= 0
         c = 1.0 + _hypot(*g.tolist())            # 2-norms of the few entries: no numpy call
         stat = _hypot(*r.tolist()) / c
-        prim = float(_max(v))
+        prim = float(_max(v)) if v.size else 0.0
         y = s[:nc]
         active = y.nonzero()[0]
         comp = 0.0
+        pos = self._pos
         for i in active.tolist():                 # y+ (u - A z) + y- (A z - l), active rows only
             yi = float(y[i])
-            comp += -yi * float(v[i]) if yi > 0.0 else yi * float(v[nc + i])
+            side = i if yi > 0.0 else nc + i      # the side the dual pushes from
+            j = pos[side]
+            vi = float(v[j]) if j >= 0 else float(self._Mp[side] @ s[nc:])
+            comp += -yi * vi if yi > 0.0 else yi * vi
         res_max = max(stat, prim, abs(comp) / c)
         return (res_max if res_max == res_max else math.nan), active

@@ -63,3 +63,28 @@ def test_an_exact_interior_optimum_passes_and_a_wrong_sign_dual_fails():
     assert chk.residual(s, g)[0] < 1e-12
     s[sy.start] = 1e-3                                           # a dual on an inactive row
     assert chk.residual(s, g)[0] > 1e-6
+
+
+def test_none_bounds_are_never_violated_and_a_dual_on_one_is_caught():
+    """Rows whose side is none (+-1e30, mpc.qp.QP_INF) agree with the direct residual, and a
+    dual pushing from a none side gives a residual of order 1e30."""
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        H, A, Kg, Kl, Ku, w = _case(rng)
+        nc, n = A.shape
+        none_hi, none_lo = rng.random(nc) < 0.4, rng.random(nc) < 0.4
+        Ku[none_hi, -1] = 1e30
+        Kl[none_lo, -1] = -1e30
+        z = rng.normal(size=n)
+        y = rng.normal(size=nc) * (rng.random(nc) < 0.4)
+        y[none_hi & (y > 0)] = 0.0                       # duals only on sides with a bound
+        y[none_lo & (y < 0)] = 0.0
+        chk = KKTCheck(H, A, Kg, Kl, Ku)
+        sy, sw, sz = chk.layout
+        s = np.zeros(sz.stop)
+        s[sy], s[sw], s[sz] = y, w, z
+        g, l, u = Kg @ w, Kl @ w, Ku @ w
+        assert math.isclose(chk.residual(s, g)[0], _direct(H, A, g, l, u, z, y), rel_tol=1e-9, abs_tol=1e-12)
+        if none_hi.any():
+            s[sy.start + int(np.flatnonzero(none_hi)[0])] = 1e-3     # y+ on a none upper side
+            assert chk.residual(s, g)[0] > 1e20
