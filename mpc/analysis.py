@@ -155,14 +155,40 @@ def review(ctrl: "_Base | LinearModel", config: MPCConfig | None = None,
     if isinstance(ctrl, LinearModel):
         if config is None:
             raise ValueError("config: needed when reviewing a model")
-        model = ctrl
         try:
-            ctrl = AnalyticMPC(model, config)
+            ctrl = AnalyticMPC(ctrl, config)
         except ValueError as exc:
             if "Hessian" not in str(exc):
                 raise
-            return _review_singular(model, config, str(exc))
-    cfg = ctrl.config
+            return _review_singular(ctrl, config, str(exc))
+    loop = _closed_loop_review(ctrl)
+    hmin, hcond = _hessian_spectrum(ctrl.qp.H)
+    feasible = _hard_feasible(ctrl, x0, u_prev)
+    conflicts = _conflicts(ctrl, feasible)
+    warns = _warnings(ctrl, loop)
+    return MPCReview(
+        poles=_ro(loop.poles), poles_continuous=_ro(loop.poles_continuous), max_pole_magnitude=loop.rho,
+        stable=loop.stable, slowest_time_constant_s=loop.slowest, dc_gain=_ro(loop.dc_gain), hessian_min_eig=hmin,
+        hessian_cond=hcond, hessian_pd=hmin > 0, hard_bounds_feasible=feasible,
+        conflicts=tuple(conflicts), warnings=tuple(warns),
+    )
+
+
+@dataclass(frozen=True)
+class _LoopReview:
+    """The unconstrained closed loop's poles (discrete and log(z)/Ts), spectral radius rho,
+    stability, slowest time constant (s) and reference-to-output DC gain."""
+
+    poles: np.ndarray
+    poles_continuous: np.ndarray
+    rho: float
+    stable: bool
+    slowest: float
+    dc_gain: np.ndarray
+
+
+def _closed_loop_review(ctrl: _Base) -> _LoopReview:
+    """Poles, stability and DC gain of :func:`closed_loop_matrices` (NaN gain if unstable)."""
     Acl, Bcl, Ccl = closed_loop_matrices(ctrl)
     poles = np.linalg.eigvals(Acl)
     mags = np.abs(poles)
@@ -170,45 +196,46 @@ def review(ctrl: "_Base | LinearModel", config: MPCConfig | None = None,
     stable = rho < 1.0 - 1e-12
     with np.errstate(divide="ignore"):
         pc = np.log(poles.astype(complex)) / ctrl.Ts
-    slowest = float(-1.0 / np.max(pc.real)) if stable else np.inf
-    if stable:
-        n = Acl.shape[0]
-        dc = Ccl @ np.linalg.solve(np.eye(n) - Acl, Bcl)
-    else:
-        dc = np.full((ctrl.ny, ctrl.ny), np.nan)
+    if not stable:
+        return _LoopReview(poles, pc, rho, False, np.inf, np.full((ctrl.ny, ctrl.ny), np.nan))
+    dc = Ccl @ np.linalg.solve(np.eye(Acl.shape[0]) - Acl, Bcl)
+    return _LoopReview(poles, pc, rho, True, float(-1.0 / np.max(pc.real)), dc)
 
-    H = ctrl.qp.H
+
+def _hessian_spectrum(H: np.ndarray) -> tuple[float, float]:
+    """(smallest eigenvalue, condition number; inf unless positive definite) of H."""
     ev = np.linalg.eigvalsh(0.5 * (H + H.T))
     hmin = float(ev.min())
-    hcond = float(ev.max() / hmin) if hmin > 0 else np.inf
+    return hmin, (float(ev.max() / hmin) if hmin > 0 else np.inf)
 
-    conflicts: list[str] = []
-    warns: list[str] = []
-    feasible = _hard_feasible(ctrl, x0, u_prev)
-    if not feasible:
-        conflicts.append("the hard bounds admit no move sequence at the checked state "
-                         "(conflicting hard input/rate/output bounds)")
-    nu, ny = ctrl.nu, ctrl.ny
+
+def _conflicts(ctrl: _Base, feasible: bool) -> list[str]:
+    """Hard bounds that admit no plan, and an input target outside the hard input bounds."""
+    cfg, nu = ctrl.config, ctrl.nu
+    out = [] if feasible else ["the hard bounds admit no move sequence at the checked state "
+                               "(conflicting hard input/rate/output bounds)"]
     ut = cfg.expand("u_target", nu)
     umin, umax = cfg.expand("u_min", nu), cfg.expand("u_max", nu)
     hard_lo = cfg.expand("u_min_ecr", nu) == 0
     hard_hi = cfg.expand("u_max_ecr", nu) == 0
     if np.any(hard_lo & (ut < umin)) or np.any(hard_hi & (ut > umax)):
-        conflicts.append("u_target lies outside the hard input bounds")
+        out.append("u_target lies outside the hard input bounds")
+    return out
+
+
+def _warnings(ctrl: _Base, loop: _LoopReview) -> list[str]:
+    """Hard output bounds, a closed loop slower than 10 horizons, an unstable closed loop."""
+    cfg, ny = ctrl.config, ctrl.ny
+    out = []
     for b, e in (("y_min", "y_min_ecr"), ("y_max", "y_max_ecr")):
         if np.any(np.isfinite(cfg.expand(b, ny)) & (cfg.expand(e, ny) == 0)):
-            warns.append(f"{b}: hard output bound (ECR 0) may make the QP infeasible")
-    if stable and slowest > 10 * cfg.p * cfg.Ts:
-        warns.append(f"slowest closed-loop time constant {slowest:.1f} s is over 10x the "
-                     f"prediction horizon ({cfg.p * cfg.Ts:.1f} s)")
-    if not stable:
-        warns.append(f"unconstrained closed loop unstable (spectral radius {rho:.4f})")
-    return MPCReview(
-        poles=_ro(poles), poles_continuous=_ro(pc), max_pole_magnitude=rho, stable=stable,
-        slowest_time_constant_s=slowest, dc_gain=_ro(dc), hessian_min_eig=hmin,
-        hessian_cond=hcond, hessian_pd=hmin > 0, hard_bounds_feasible=feasible,
-        conflicts=tuple(conflicts), warnings=tuple(warns),
-    )
+            out.append(f"{b}: hard output bound (ECR 0) may make the QP infeasible")
+    if loop.stable and loop.slowest > 10 * cfg.p * cfg.Ts:
+        out.append(f"slowest closed-loop time constant {loop.slowest:.1f} s is over 10x the "
+                   f"prediction horizon ({cfg.p * cfg.Ts:.1f} s)")
+    if not loop.stable:
+        out.append(f"unconstrained closed loop unstable (spectral radius {loop.rho:.4f})")
+    return out
 
 
 def _review_singular(model: LinearModel, cfg: MPCConfig, why: str) -> MPCReview:

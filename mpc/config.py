@@ -298,31 +298,41 @@ def _check_horizons(c: MPCConfig, shapes: dict[str, tuple[int, ...]], err: Fail)
 
 def _check_bounds(c: MPCConfig, shapes: dict[str, tuple[int, ...]], err: Fail) -> None:
     """Bounds: matching shapes with their ECRs, lower <= upper, a reachable input target, du = 0 allowed."""
-    for name in _PROFILES:  # bounds and their ECRs must have matching channel counts
-        if name.endswith("_ecr"):
-            bound = name[: -len("_ecr")]
-            try:
-                np.broadcast_shapes(shapes[bound], shapes[name])
-            except ValueError:
-                raise err(name, f"expected the shape of {bound} {shapes[bound]}, got {shapes[name]}") from None
+    _check_ecr_shapes(shapes, err)
     for lo, hi in (("u_min", "u_max"), ("rate_min", "rate_max"), ("y_min", "y_max")):
-        a, b = np.asarray(getattr(c, lo)), np.asarray(getattr(c, hi))
-        if np.any(a == math.inf):
-            raise err(lo, f"expected a lower bound below +inf, got {getattr(c, lo)!r}")
-        if np.any(b == -math.inf):
-            raise err(hi, f"expected an upper bound above -inf, got {getattr(c, hi)!r}")
-        try:
-            shape = np.broadcast_shapes(a.shape, b.shape)
-        except ValueError:
-            raise err(hi, f"expected the shape of {lo} {a.shape}, got {b.shape}") from None
-        if np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape)):
-            raise err(lo, f"expected {lo} <= {hi} = {getattr(c, hi)!r}, got {getattr(c, lo)!r}")
+        _check_bound_pair(c, lo, hi, err)
     _check_input_target(c, err)
     # Moves after the control horizon (and within blocks) are zero, so du = 0 must be allowed.
     if np.any(np.asarray(c.rate_min) > 0):
         raise err("rate_min", f"expected <= 0 (moves after the control horizon are zero), got {c.rate_min!r}")
     if np.any(np.asarray(c.rate_max) < 0):
         raise err("rate_max", f"expected >= 0 (moves after the control horizon are zero), got {c.rate_max!r}")
+
+
+def _check_ecr_shapes(shapes: dict[str, tuple[int, ...]], err: Fail) -> None:
+    """Each bound and its ECR have shapes that broadcast (matching channel counts)."""
+    for name in _PROFILES:
+        if name.endswith("_ecr"):
+            bound = name[: -len("_ecr")]
+            try:
+                np.broadcast_shapes(shapes[bound], shapes[name])
+            except ValueError:
+                raise err(name, f"expected the shape of {bound} {shapes[bound]}, got {shapes[name]}") from None
+
+
+def _check_bound_pair(c: MPCConfig, lo: str, hi: str, err: Fail) -> None:
+    """A lower bound below +inf, an upper one above -inf, matching shapes, lower <= upper."""
+    a, b = np.asarray(getattr(c, lo)), np.asarray(getattr(c, hi))
+    if np.any(a == math.inf):
+        raise err(lo, f"expected a lower bound below +inf, got {getattr(c, lo)!r}")
+    if np.any(b == -math.inf):
+        raise err(hi, f"expected an upper bound above -inf, got {getattr(c, hi)!r}")
+    try:
+        shape = np.broadcast_shapes(a.shape, b.shape)
+    except ValueError:
+        raise err(hi, f"expected the shape of {lo} {a.shape}, got {b.shape}") from None
+    if np.any(np.broadcast_to(a, shape) > np.broadcast_to(b, shape)):
+        raise err(lo, f"expected {lo} <= {hi} = {getattr(c, hi)!r}, got {getattr(c, lo)!r}")
 
 
 def _check_input_target(c: MPCConfig, err: Fail) -> None:

@@ -73,57 +73,31 @@ class LinearModel:
     Bvd: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        A = _ro(self.A)
-        if A.ndim != 2 or A.shape[0] != A.shape[1]:
-            raise ValueError(f"A: expected a square (nx, nx) matrix, got shape {A.shape}")
-        nx = A.shape[0]
-        B = _ro(np.reshape(self.B, (nx, -1)) if np.ndim(self.B) == 1 else self.B)
-        if B.ndim != 2 or B.shape[0] != nx:
-            raise ValueError(f"B: expected shape ({nx}, nu), got {B.shape}")
-        C = _ro(np.atleast_2d(self.C))
-        if C.shape[1] != nx:
-            raise ValueError(f"C: expected shape (ny, {nx}), got {C.shape}")
-        if self.Bv is None:
-            Bv = _ro(np.zeros((nx, 0)))
-        else:
-            Bv = _ro(np.reshape(self.Bv, (nx, -1)) if np.ndim(self.Bv) == 1 else self.Bv)
-            if Bv.ndim != 2 or Bv.shape[0] != nx:
-                raise ValueError(f"Bv: expected shape ({nx}, nv), got {Bv.shape}")
+        A, B, C, Bv = _checked_matrices(self.A, self.B, self.C, self.Bv)
         for name, arr in (("A", A), ("B", B), ("C", C), ("Bv", Bv)):
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name}: contains NaN or inf")
-        object.__setattr__(self, "A", A)
-        object.__setattr__(self, "B", B)
-        object.__setattr__(self, "C", C)
-        object.__setattr__(self, "Bv", Bv)
+            object.__setattr__(self, name, arr)
+        for attr, n, prefix in (("state_names", A.shape[0], "x"), ("input_names", B.shape[1], "u"),
+                                ("output_names", C.shape[0], "y"), ("disturbance_names", Bv.shape[1], "v")):
+            object.__setattr__(self, attr, _names(attr, getattr(self, attr), n, prefix))
+        self._set_discretisation(A, B, Bv)
 
-        def names(attr: str, n: int, prefix: str) -> None:
-            given = tuple(getattr(self, attr))
-            if not given:
-                given = tuple(f"{prefix}{i}" for i in range(n))
-            if len(given) != n:
-                raise ValueError(f"{attr}: expected {n} names, got {len(given)}")
-            object.__setattr__(self, attr, given)
-
-        names("state_names", nx, "x")
-        names("input_names", B.shape[1], "u")
-        names("output_names", C.shape[0], "y")
-        names("disturbance_names", Bv.shape[1], "v")
-
-        if self.Ts is not None:
-            Ts = float(self.Ts)
-            if not np.isfinite(Ts) or Ts <= 0.0:
-                raise ValueError(f"Ts: must be a finite positive sample time in s, got {self.Ts}")
-            object.__setattr__(self, "Ts", Ts)
-            if self.Ad is None or self.Bd is None or self.Bvd is None:
-                Ad, Bd, Bvd = _zoh(A, B, Bv, Ts)
-            else:
-                Ad, Bd, Bvd = self.Ad, self.Bd, self.Bvd
-            object.__setattr__(self, "Ad", _ro(Ad))
-            object.__setattr__(self, "Bd", _ro(np.reshape(Bd, B.shape)))
-            object.__setattr__(self, "Bvd", _ro(np.reshape(Bvd, Bv.shape)))
-        elif self.Ad is not None or self.Bd is not None or self.Bvd is not None:
-            raise ValueError("Ad/Bd/Bvd: given without Ts")
+    def _set_discretisation(self, A: np.ndarray, B: np.ndarray, Bv: np.ndarray) -> None:
+        """Ts checked; Ad, Bd, Bvd: the given ones (shaped as B, Bv) or the ZOH of (A, B, Bv)."""
+        if self.Ts is None:
+            if self.Ad is not None or self.Bd is not None or self.Bvd is not None:
+                raise ValueError("Ad/Bd/Bvd: given without Ts")
+            return
+        Ts = float(self.Ts)
+        if not np.isfinite(Ts) or Ts <= 0.0:
+            raise ValueError(f"Ts: must be a finite positive sample time in s, got {self.Ts}")
+        object.__setattr__(self, "Ts", Ts)
+        if self.Ad is None or self.Bd is None or self.Bvd is None:
+            Ad, Bd, Bvd = _zoh(A, B, Bv, Ts)
+        else:
+            Ad, Bd, Bvd = self.Ad, self.Bd, self.Bvd
+        object.__setattr__(self, "Ad", _ro(Ad))
+        object.__setattr__(self, "Bd", _ro(np.reshape(Bd, B.shape)))
+        object.__setattr__(self, "Bvd", _ro(np.reshape(Bvd, Bv.shape)))
 
     # ---- sizes -------------------------------------------------------------------
     @property
@@ -173,6 +147,40 @@ class LinearModel:
     def __repr__(self) -> str:
         return (f"LinearModel(nx={self.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"outputs={self.output_names}, Ts={self.Ts})")
+
+
+def _checked_matrices(A_in, B_in, C_in, Bv_in) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Read-only copies of (A, B, C, Bv) with their shapes and finiteness checked; a 1-D B
+    or Bv is one column, a missing Bv is (nx, 0)."""
+    A = _ro(A_in)
+    if A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise ValueError(f"A: expected a square (nx, nx) matrix, got shape {A.shape}")
+    nx = A.shape[0]
+    B = _input_matrix("B", B_in, nx, "nu")
+    C = _ro(np.atleast_2d(C_in))
+    if C.shape[1] != nx:
+        raise ValueError(f"C: expected shape (ny, {nx}), got {C.shape}")
+    Bv = _ro(np.zeros((nx, 0))) if Bv_in is None else _input_matrix("Bv", Bv_in, nx, "nv")
+    for name, arr in (("A", A), ("B", B), ("C", C), ("Bv", Bv)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: contains NaN or inf")
+    return A, B, C, Bv
+
+
+def _input_matrix(name: str, M, nx: int, columns: str) -> np.ndarray:
+    """An (nx, n) input matrix (a 1-D one is a column), read-only."""
+    out = _ro(np.reshape(M, (nx, -1)) if np.ndim(M) == 1 else M)
+    if out.ndim != 2 or out.shape[0] != nx:
+        raise ValueError(f"{name}: expected shape ({nx}, {columns}), got {out.shape}")
+    return out
+
+
+def _names(attr: str, given, n: int, prefix: str) -> tuple[str, ...]:
+    """The n labels of ``attr``: the given ones, or prefix0..prefix(n-1) when none are given."""
+    names = tuple(given) or tuple(f"{prefix}{i}" for i in range(n))
+    if len(names) != n:
+        raise ValueError(f"{attr}: expected {n} names, got {len(names)}")
+    return names
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, Bv: np.ndarray, Ts: float):

@@ -176,41 +176,103 @@ def build_condensed_qp(Ap: np.ndarray, Bp: np.ndarray, Bvp: np.ndarray, Cp: np.n
     p = cfg.p
     nxa, nu = Bp.shape
     ny, nv = Cp.shape[0], Bvp.shape[1]
-    blocks = cfg.blocks
-    nb = len(blocks)
-    nmov = nb * nu
-    starts = np.concatenate([[0], np.cumsum(blocks)[:-1]]).astype(int)
-
     # Profiles (p, n); raise ValueError naming the parameter on channel-count mismatch.
-    wy = cfg.expand("y_weights", ny)
-    wdu = cfg.expand("du_weights", nu)
-    wu = cfg.expand("u_weights", nu)
-    ut = cfg.expand("u_target", nu)
-    umin, umax = cfg.expand("u_min", nu), cfg.expand("u_max", nu)
-    umin_v, umax_v = cfg.expand("u_min_ecr", nu), cfg.expand("u_max_ecr", nu)
-    dmin, dmax = cfg.expand("rate_min", nu) * cfg.Ts, cfg.expand("rate_max", nu) * cfg.Ts
-    dmin_v, dmax_v = cfg.expand("rate_min_ecr", nu), cfg.expand("rate_max_ecr", nu)
-    ymin, ymax = cfg.expand("y_min", ny), cfg.expand("y_max", ny)
-    ymin_v, ymax_v = cfg.expand("y_min_ecr", ny), cfg.expand("y_max_ecr", ny)
-
+    prof = {name: cfg.expand(name, ny if kind == "y" else nu) for name, kind in _PROFILE_KINDS}
+    prof["rate_min"], prof["rate_max"] = prof["rate_min"] * cfg.Ts, prof["rate_max"] * cfg.Ts
     Phi, Gu, Gv = prediction_matrices(Ap, Bp, Bvp, Cp, p)
+    starts, S, Mb = _move_maps(cfg.blocks, p, nu)
+    nmov = S.shape[1]
+    G = Gu @ Mb
+    # Cost weights: the squared scale factors (eq. 9).
+    Qy, Rdu, Ru = (prof[n].reshape(-1) ** 2 for n in ("y_weights", "du_weights", "u_weights"))
+    Hm = G.T @ (Qy[:, None] * G) + S.T @ (Rdu[:, None] * S) + Mb.T @ (Ru[:, None] * Mb)
+    Hm = 0.5 * (Hm + Hm.T)
+    lay = _parameter_layout(cfg, p, nxa, nu, ny, nv)
+    nw = lay.nw
+    # Free response f(w) = Phi x + Gu 1 u_prev + Gv V.
+    F = Phi @ lay.Xmap + Gu @ lay.Umap + Gv @ lay.Vmap
+    # Linear cost term g(w) = G' Qy (f - R) + Mb' Ru (1 u_prev - Ut).
+    Kg_m = G.T @ (Qy[:, None] * (F - lay.Rmap)) + \
+        Mb.T @ (Ru[:, None] * (lay.Umap - prof["u_target"].reshape(-1, 1) @ lay.one))
 
-    # Moves -> per-sample du (S) and -> input sequence (Mb = T S).
+    # Constraints (eq. 7-8). The slack is always a variable, even with no soft bound: its row
+    # eps >= 0 is then always active, which keeps OSQP's solution polishing meaningful (and
+    # silent: OSQP prints a line on every solve whose active set is empty).
+    rho = cfg.resolved_rho_eps()
+    diag_m = np.diag(Hm)
+    hscale = float(np.mean(diag_m)) if nmov and np.mean(diag_m) > 0 else 1.0
+    s_eps = float(np.sqrt(hscale / rho))
+    nz = nmov + 1
+    rows = _constraint_rows(_bound_families(prof, starts, Mb, G, F, lay.Umap, nmov, nw,
+                                            (cfg.y_bound_start - 1) * ny))
+    Araw, Eraw, lraw, uraw, kraw, hard = _stack_rows(rows, s_eps, nz, nw)
+    nc = Araw.shape[0]
+
+    H = np.zeros((nz, nz))
+    H[:nmov, :nmov] = Hm
+    Kg = np.zeros((nz, nw))
+    Kg[:nmov] = Kg_m
+    # The QP is J / 2 (J = z'Hm z + 2 g'z + const): J's slack terms rho eps^2 + rho_lin eps
+    # with eps = s_eps eps_s give H's entry rho s_eps^2 and g's entry rho_lin s_eps / 2.
+    H[-1, -1] = rho * s_eps ** 2
+    Kg[-1, lay.w_one] = 0.5 * cfg.slack_linear_weight * s_eps
+    Kall = np.vstack([Kg, Eraw, F])
+    Kvec = np.vstack([Kg, np.clip(lraw, -QP_INF, QP_INF)[:, None] @ lay.one - Eraw,
+                      np.clip(uraw, -QP_INF, QP_INF)[:, None] @ lay.one - Eraw, F])
+
+    umin, umax, dmin, dmax = prof["u_min"], prof["u_max"], prof["rate_min"], prof["rate_max"]
+    hard_u = (prof["u_min_ecr"][0] == 0), (prof["u_max_ecr"][0] == 0)
+    return CondensedQP(
+        H=_ro(H), A=_ro(Araw), l0=_ro(lraw), u0=_ro(uraw), Kall=_ro(Kall), K=_ro(Kvec), G=_ro(G), Mb=_ro(Mb),
+        slack_scale=s_eps, has_slack=True, n_moves=nmov, nz=nz, nc=nc, nw=nw,
+        p=p, nu=nu, ny=ny, nxa=nxa, nv=nv, w_x=lay.w_x, w_u=lay.w_u, w_r=lay.w_r, w_v=lay.w_v,
+        w_one=lay.w_one, row_kind=_ro(kraw).astype(int), hard_rows=np.asarray(hard, bool), rho_eps=rho,
+        u0_min_hard=_ro(np.where(hard_u[0], umin[0], -np.inf)),
+        u0_max_hard=_ro(np.where(hard_u[1], umax[0], np.inf)),
+        du0_min_hard=_ro(np.where(prof["rate_min_ecr"][0] == 0, dmin[0], -np.inf)),
+        du0_max_hard=_ro(np.where(prof["rate_max_ecr"][0] == 0, dmax[0], np.inf)),
+    )
+
+
+#: The profiles the QP reads, with their channel kind (outputs "y" or inputs "u").
+_PROFILE_KINDS = (("y_weights", "y"), ("du_weights", "u"), ("u_weights", "u"), ("u_target", "u"),
+                  ("u_min", "u"), ("u_max", "u"), ("u_min_ecr", "u"), ("u_max_ecr", "u"),
+                  ("rate_min", "u"), ("rate_max", "u"), ("rate_min_ecr", "u"), ("rate_max_ecr", "u"),
+                  ("y_min", "y"), ("y_max", "y"), ("y_min_ecr", "y"), ("y_max_ecr", "y"))
+
+
+def _move_maps(blocks: tuple[int, ...], p: int, nu: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(starts, S, Mb): the block start samples, moves -> per-sample du (S, (p nu, nb nu)) and
+    moves -> input sequence (Mb = T S, T the running sum over the horizon)."""
+    nmov = len(blocks) * nu
+    starts = np.concatenate([[0], np.cumsum(blocks)[:-1]]).astype(int)
     S = np.zeros((p * nu, nmov))
     for b, s in enumerate(starts):
         S[s * nu:(s + 1) * nu, b * nu:(b + 1) * nu] = np.eye(nu)
     T = np.kron(np.tril(np.ones((p, p))), np.eye(nu))
-    Mb = T @ S
-    ones_u = np.kron(np.ones((p, 1)), np.eye(nu))   # (p*nu, nu): u_prev repeated
-    G = Gu @ Mb
+    return starts, S, T @ S
 
-    Qy = wy.reshape(-1) ** 2
-    Rdu = wdu.reshape(-1) ** 2
-    Ru = wu.reshape(-1) ** 2
-    Hm = G.T @ (Qy[:, None] * G) + S.T @ (Rdu[:, None] * S) + Mb.T @ (Ru[:, None] * Mb)
-    Hm = 0.5 * (Hm + Hm.T)
 
-    # Parameter vector layout.
+@dataclass(frozen=True)
+class _Layout:
+    """The parameter vector's slices and the maps from w to X = x_a, U = u_prev repeated,
+    R (the stacked reference) and V (the stacked disturbance); ``one`` (1, nw) picks the 1."""
+
+    w_x: slice
+    w_u: slice
+    w_r: slice
+    w_v: slice
+    w_one: int
+    nw: int
+    Xmap: np.ndarray
+    Umap: np.ndarray
+    Rmap: np.ndarray
+    Vmap: np.ndarray
+    one: np.ndarray
+
+
+def _parameter_layout(cfg: MPCConfig, p: int, nxa: int, nu: int, ny: int, nv: int) -> _Layout:
+    """w = [x_a; u_prev; r; v; 1] (module docstring), held or previewed r and v."""
     nr = p * ny if cfg.reference_preview else ny
     nvv = (p * nv if cfg.disturbance_preview else nv) if nv else 0
     w_x = slice(0, nxa)
@@ -219,130 +281,79 @@ def build_condensed_qp(Ap: np.ndarray, Bp: np.ndarray, Bvp: np.ndarray, Cp: np.n
     w_v = slice(w_r.stop, w_r.stop + nvv)
     w_one = w_v.stop
     nw = w_one + 1
-    # Maps from w to the stacked reference R (p*ny) and disturbance V (p*nv).
     Rmap = np.zeros((p * ny, nw))
     Rmap[:, w_r] = np.eye(p * ny) if cfg.reference_preview else np.kron(np.ones((p, 1)), np.eye(ny))
     Vmap = np.zeros((p * nv, nw))
     if nv:
         Vmap[:, w_v] = np.eye(p * nv) if cfg.disturbance_preview else np.kron(np.ones((p, 1)), np.eye(nv))
     Umap = np.zeros((p * nu, nw))        # u_prev repeated
-    Umap[:, w_u] = ones_u
+    Umap[:, w_u] = np.kron(np.ones((p, 1)), np.eye(nu))
     Xmap = np.zeros((nxa, nw))
     Xmap[:, w_x] = np.eye(nxa)
     one = np.zeros((1, nw))
     one[0, w_one] = 1.0
+    return _Layout(w_x, w_u, w_r, w_v, w_one, nw, Xmap, Umap, Rmap, Vmap, one)
 
-    # Free response f(w) = Phi x + Gu 1 u_prev + Gv V.
-    F = Phi @ Xmap + Gu @ Umap + Gv @ Vmap
-    # Linear cost term g(w) = G' Qy (f - R) + Mb' Ru (1 u_prev - Ut).
-    Kg_m = G.T @ (Qy[:, None] * (F - Rmap)) + Mb.T @ (Ru[:, None] * (Umap - ut.reshape(-1, 1) @ one))
 
-    # ------------------------------------------------------------------ constraints
-    yb = (cfg.y_bound_start - 1) * ny    # output-bound rows start at y(k + y_bound_start)
-    # Each family: coefficient on dU (rows x nmov), offset map (rows x nw), bounds, ECRs.
-    fams = [
-        (0, Mb, Umap, umin.reshape(-1), umax.reshape(-1), umin_v.reshape(-1), umax_v.reshape(-1)),
-        (1, np.eye(nmov), np.zeros((nmov, nw)),
-         dmin[starts].reshape(-1), dmax[starts].reshape(-1),
-         dmin_v[starts].reshape(-1), dmax_v[starts].reshape(-1)),
-        (2, G[yb:], F[yb:], ymin.reshape(-1)[yb:], ymax.reshape(-1)[yb:],
-         ymin_v.reshape(-1)[yb:], ymax_v.reshape(-1)[yb:]),
+def _bound_families(prof: dict[str, np.ndarray], starts: np.ndarray, Mb: np.ndarray, G: np.ndarray,
+                    F: np.ndarray, Umap: np.ndarray, nmov: int, nw: int, yb: int) -> list[tuple]:
+    """Per family (kind 0 = u, 1 = du, 2 = y from row yb on): coefficient on dU (rows x nmov),
+    offset map (rows x nw), lower and upper bounds, and their ECRs."""
+    def flat(name: str, rows=slice(None)) -> np.ndarray:
+        return prof[name].reshape(-1)[rows]
+
+    def at_starts(name: str) -> np.ndarray:
+        return prof[name][starts].reshape(-1)
+
+    return [
+        (0, Mb, Umap, flat("u_min"), flat("u_max"), flat("u_min_ecr"), flat("u_max_ecr")),
+        (1, np.eye(nmov), np.zeros((nmov, nw)), at_starts("rate_min"), at_starts("rate_max"),
+         at_starts("rate_min_ecr"), at_starts("rate_max_ecr")),
+        (2, G[yb:], F[yb:], flat("y_min", slice(yb, None)), flat("y_max", slice(yb, None)),
+         flat("y_min_ecr", slice(yb, None)), flat("y_max_ecr", slice(yb, None))),
     ]
-    rows_c, rows_e, rows_v, rows_l, rows_u, kinds = [], [], [], [], [], []
+
+
+def _constraint_rows(fams: list[tuple]) -> list[tuple]:
+    """The rows (coefficient on dU, offset map, slack coefficient, lower, upper, kind): one
+    hard row holding both hard sides of a bound, one row per soft side
+    (Cz z + vlo eps >= lo - E w, Cz z - vhi eps <= hi - E w); none-bounds give no row."""
+    rows: list[tuple] = []
     for kind, Cz, Ew, lo, hi, vlo, vhi in fams:
         for i in range(Cz.shape[0]):
             flo, fhi = np.isfinite(lo[i]), np.isfinite(hi[i])
-            if not flo and not fhi:
-                continue
-            soft_lo = flo and vlo[i] > 0
-            soft_hi = fhi and vhi[i] > 0
-            hard_lo = flo and not soft_lo
-            hard_hi = fhi and not soft_hi
-            if hard_lo or hard_hi:   # one hard row holding both hard sides
-                rows_c.append(Cz[i])
-                rows_e.append(Ew[i])
-                rows_v.append(0.0)
-                rows_l.append(lo[i] if hard_lo else -np.inf)
-                rows_u.append(hi[i] if hard_hi else np.inf)
-                kinds.append(kind)
-            if soft_lo:              # Cz z + vlo eps >= lo - E w
-                rows_c.append(Cz[i])
-                rows_e.append(Ew[i])
-                rows_v.append(vlo[i])
-                rows_l.append(lo[i])
-                rows_u.append(np.inf)
-                kinds.append(kind)
-            if soft_hi:              # Cz z - vhi eps <= hi - E w
-                rows_c.append(Cz[i])
-                rows_e.append(Ew[i])
-                rows_v.append(-vhi[i])
-                rows_l.append(-np.inf)
-                rows_u.append(hi[i])
-                kinds.append(kind)
+            soft_lo, soft_hi = flo and vlo[i] > 0, fhi and vhi[i] > 0
+            hard_lo, hard_hi = flo and not soft_lo, fhi and not soft_hi
+            if hard_lo or hard_hi:
+                rows.append((Cz[i], Ew[i], 0.0, lo[i] if hard_lo else -np.inf, hi[i] if hard_hi else np.inf, kind))
+            if soft_lo:
+                rows.append((Cz[i], Ew[i], vlo[i], lo[i], np.inf, kind))
+            if soft_hi:
+                rows.append((Cz[i], Ew[i], -vhi[i], -np.inf, hi[i], kind))
+    return rows
 
-    # The slack is always a variable, even with no soft bound: its row eps >= 0 is then
-    # always active, which keeps OSQP's solution polishing meaningful (and silent: OSQP
-    # prints a line on every solve whose active set is empty).
-    has_slack = True
-    rho = cfg.resolved_rho_eps()
-    diag_m = np.diag(Hm)
-    hscale = float(np.mean(diag_m)) if nmov and np.mean(diag_m) > 0 else 1.0
-    s_eps = float(np.sqrt(hscale / rho)) if has_slack else 0.0
 
-    nz = nmov + (1 if has_slack else 0)
-    if rows_c:
-        Araw = np.hstack([np.array(rows_c), (np.array(rows_v) * s_eps)[:, None]]) if has_slack \
-            else np.array(rows_c)
-        Eraw = np.array(rows_e)
-        lraw, uraw = np.array(rows_l, dtype=float), np.array(rows_u, dtype=float)
+def _stack_rows(rows: list[tuple], s_eps: float, nz: int, nw: int) -> tuple[np.ndarray, ...]:
+    """(A, E, l0, u0, kinds, hard) of the rows (slack coefficient scaled by s_eps), exact
+    duplicates dropped (e.g. u within one block, the held input after the last move), then
+    the slack's row eps >= 0."""
+    if rows:
+        Cz, Ew, v, lo, hi, kinds = zip(*rows, strict=True)
+        Araw = np.hstack([np.array(Cz), (np.array(v) * s_eps)[:, None]])
+        Eraw = np.array(Ew)
+        lraw, uraw = np.array(lo, dtype=float), np.array(hi, dtype=float)
         kraw = np.array(kinds, dtype=int)
-        # Drop exact duplicates (e.g. u within one block, the held input after the last move).
         key = np.hstack([Araw, Eraw, np.nan_to_num(lraw, posinf=1e300, neginf=-1e300)[:, None],
                          np.nan_to_num(uraw, posinf=1e300, neginf=-1e300)[:, None]])
         _, first = np.unique(key, axis=0, return_index=True)
         keep = np.sort(first)
         Araw, Eraw, lraw, uraw, kraw = Araw[keep], Eraw[keep], lraw[keep], uraw[keep], kraw[keep]
-        hard = (Araw[:, -1] == 0.0) if has_slack else np.ones(len(keep), bool)
+        hard = Araw[:, -1] == 0.0
     else:
-        Araw = np.zeros((0, nz))
-        Eraw = np.zeros((0, nw))
+        Araw, Eraw = np.zeros((0, nz)), np.zeros((0, nw))
         lraw = uraw = np.zeros(0)
-        kraw = np.zeros(0, int)
-        hard = np.zeros(0, bool)
-    if has_slack:  # eps >= 0
-        srow = np.zeros((1, nz))
-        srow[0, -1] = 1.0
-        Araw = np.vstack([Araw, srow])
-        Eraw = np.vstack([Eraw, np.zeros((1, nw))])
-        lraw = np.append(lraw, 0.0)
-        uraw = np.append(uraw, np.inf)
-        kraw = np.append(kraw, 3)
-        hard = np.append(hard, False)
-    nc = Araw.shape[0]
-
-    H = np.zeros((nz, nz))
-    H[:nmov, :nmov] = Hm
-    Kg = np.zeros((nz, nw))
-    Kg[:nmov] = Kg_m
-    if has_slack:
-        # The QP is J / 2 (J = z'Hm z + 2 g'z + const): J's slack terms rho eps^2 + rho_lin eps
-        # with eps = s_eps eps_s give H's entry rho s_eps^2 and g's entry rho_lin s_eps / 2.
-        H[-1, -1] = rho * s_eps ** 2
-        Kg[-1, w_one] = 0.5 * cfg.slack_linear_weight * s_eps
-    Kall = np.vstack([Kg, Eraw, F])
-    one_col = np.zeros((1, nw))
-    one_col[0, w_one] = 1.0
-    Kvec = np.vstack([Kg, np.clip(lraw, -QP_INF, QP_INF)[:, None] @ one_col - Eraw,
-                      np.clip(uraw, -QP_INF, QP_INF)[:, None] @ one_col - Eraw, F])
-
-    hard_u = (umin_v[0] == 0), (umax_v[0] == 0)
-    return CondensedQP(
-        H=_ro(H), A=_ro(Araw), l0=_ro(lraw), u0=_ro(uraw), Kall=_ro(Kall), K=_ro(Kvec), G=_ro(G), Mb=_ro(Mb),
-        slack_scale=s_eps, has_slack=has_slack, n_moves=nmov, nz=nz, nc=nc, nw=nw,
-        p=p, nu=nu, ny=ny, nxa=nxa, nv=nv, w_x=w_x, w_u=w_u, w_r=w_r, w_v=w_v, w_one=w_one,
-        row_kind=_ro(kraw).astype(int), hard_rows=np.asarray(hard, bool), rho_eps=rho,
-        u0_min_hard=_ro(np.where(hard_u[0], umin[0], -np.inf)),
-        u0_max_hard=_ro(np.where(hard_u[1], umax[0], np.inf)),
-        du0_min_hard=_ro(np.where(dmin_v[0] == 0, dmin[0], -np.inf)),
-        du0_max_hard=_ro(np.where(dmax_v[0] == 0, dmax[0], np.inf)),
-    )
+        kraw, hard = np.zeros(0, int), np.zeros(0, bool)
+    srow = np.zeros((1, nz))
+    srow[0, -1] = 1.0
+    return (np.vstack([Araw, srow]), np.vstack([Eraw, np.zeros((1, nw))]), np.append(lraw, 0.0),
+            np.append(uraw, np.inf), np.append(kraw, 3), np.append(hard, False))

@@ -261,6 +261,12 @@ def _compile(tp: Any, r: Rule) -> _Conv:
     origin = get_origin(tp)
     if r.shape is not None:
         return _profile(r, origin in _UNIONS and type(None) in get_args(tp))
+    conv = _compile_composite(tp, origin, r)
+    return conv if conv is not None else _compile_scalar(tp, r)
+
+
+def _compile_composite(tp: Any, origin: Any, r: Rule) -> _Conv | None:
+    """Unions, Literals, nested dataclasses, tuples and tables; None for anything else."""
     if origin in _UNIONS:
         return _union(tp, r)
     if origin is Literal:
@@ -274,6 +280,11 @@ def _compile(tp: Any, r: Rule) -> _Conv:
         return _tuple(tp, r)
     if Mapping in (origin, tp) or dict in (origin, tp):
         return _Conv(lambda v, k, s, e: dict(check_table(v, k, s, e)), lambda v: isinstance(v, Mapping), "a table")
+    return None
+
+
+def _compile_scalar(tp: Any, r: Rule) -> _Conv:
+    """Numbers, booleans, strings and Any."""
     if tp in (float, int):
         return _number(tp is int, r)
     if tp is bool:
