@@ -155,12 +155,13 @@ def review(ctrl: "_Base | LinearModel", config: MPCConfig | None = None,
     if isinstance(ctrl, LinearModel):
         if config is None:
             raise ValueError("config: needed when reviewing a model")
+        model = ctrl
         try:
-            ctrl = AnalyticMPC(ctrl, config)
+            ctrl = AnalyticMPC(model, config)
         except ValueError as exc:
             if "Hessian" not in str(exc):
                 raise
-            return _review_singular(ctrl, config, str(exc))
+            return _review_singular(model, config, str(exc))
     loop = _closed_loop_review(ctrl)
     hmin, hcond = _hessian_spectrum(ctrl.qp.H)
     feasible = _hard_feasible(ctrl, x0, u_prev)
