@@ -89,69 +89,101 @@ def reference_qp(ctrl: MPC) -> RefQP:
     blocking pattern; nothing is taken from mpc.qp.
     """
     cfg, est = ctrl.config, ctrl.estimator
-    A, B, Bv, Cy = est.Aa, est.Ba, est.Bva, est.Ca
-    p, nu, ny, nv, nx = cfg.p, B.shape[1], Cy.shape[0], Bv.shape[1], A.shape[0]
+    model = (est.Aa, est.Ba, est.Bva, est.Ca)
+    p, nu, ny = cfg.p, est.Ba.shape[1], est.Ca.shape[0]
+    nx, nv = est.Aa.shape[0], est.Bva.shape[1]
     starts = np.concatenate([[0], np.cumsum(cfg.blocks)[:-1]]).astype(int)
     nmov = len(starts) * nu
     nw = nx + nu + p * ny + p * nv
-    nz = nmov + 1
-
-    # u(k+i) = u_prev + sum_{block starts s <= i} dU_s  ->  U = Su0 u_prev + SU dU
-    SU = np.zeros((p * nu, nmov))
-    DU = np.zeros((p * nu, nmov))                  # du(k+i) (nonzero at block starts)
-    for b, s in enumerate(starts):
-        for i in range(s, p):
-            SU[i * nu:(i + 1) * nu, b * nu:(b + 1) * nu] = np.eye(nu)
-        DU[s * nu:(s + 1) * nu, b * nu:(b + 1) * nu] = np.eye(nu)
-
-    def simulate(x0, u_seq, v_seq):
-        x, ys = x0.copy(), []
-        for i in range(p):
-            x = A @ x + B @ u_seq[i] + Bv @ v_seq[i]
-            ys.append(Cy @ x)
-        return np.concatenate(ys)
-
-    # Y = Yw w + Yz dU, each column by one simulation
-    Yw = np.zeros((p * ny, nw))
-    zeros_u, zeros_v = np.zeros((p, nu)), np.zeros((p, nv))
-    for j in range(nx):
-        e = np.zeros(nx)
-        e[j] = 1.0
-        Yw[:, j] = simulate(e, zeros_u, zeros_v)
-    for j in range(nu):
-        u_seq = np.zeros((p, nu))
-        u_seq[:, j] = 1.0
-        Yw[:, nx + j] = simulate(np.zeros(nx), u_seq, zeros_v)
-    for j in range(p * nv):
-        v_seq = np.zeros(p * nv)
-        v_seq[j] = 1.0
-        Yw[:, nx + nu + p * ny + j] = simulate(np.zeros(nx), zeros_u, v_seq.reshape(p, nv))
-    Yz = np.zeros((p * ny, nmov))
-    for j in range(nmov):
-        Yz[:, j] = simulate(np.zeros(nx), SU[:, j].reshape(p, nu), zeros_v)
+    SU, DU = _blocking(starts, p, nu)
+    Yw, Yz = _responses(model, p, SU)
     Uw = np.zeros((p * nu, nw))
     Uw[:, nx:nx + nu] = np.tile(np.eye(nu), (p, 1))
     Rw = np.zeros((p * ny, nw))
     Rw[:, nx + nu:nx + nu + p * ny] = np.eye(p * ny)
+    H, Gw = _reference_cost(cfg, nu, ny, SU, DU, Yw, Yz, Uw, Rw)
 
+    def E(n, k):
+        return cfg.expand(n, k).reshape(-1)
+    i0 = (cfg.y_bound_start - 1) * ny
+    families = [
+        (SU, Uw, E("u_min", nu), E("u_max", nu), E("u_min_ecr", nu), E("u_max_ecr", nu)),
+        (DU, np.zeros((p * nu, nw)), E("rate_min", nu) * cfg.Ts, E("rate_max", nu) * cfg.Ts,
+         E("rate_min_ecr", nu), E("rate_max_ecr", nu)),
+        (Yz[i0:], Yw[i0:], E("y_min", ny)[i0:], E("y_max", ny)[i0:], E("y_min_ecr", ny)[i0:],
+         E("y_max_ecr", ny)[i0:]),
+    ]
+    C, d0, Dw = _reference_rows(families, nmov, nw)
+    return RefQP(H, Gw, C, d0, Dw, nmov)
+
+
+def _blocking(starts, p, nu):
+    """u(k+i) = u_prev + sum_{block starts s <= i} dU_s: U = 1 u_prev + SU dU; DU dU = du(k+i)
+    (nonzero at block starts only)."""
+    nmov = len(starts) * nu
+    SU = np.zeros((p * nu, nmov))
+    DU = np.zeros((p * nu, nmov))
+    for b, s in enumerate(starts):
+        for i in range(s, p):
+            SU[i * nu:(i + 1) * nu, b * nu:(b + 1) * nu] = np.eye(nu)
+        DU[s * nu:(s + 1) * nu, b * nu:(b + 1) * nu] = np.eye(nu)
+    return SU, DU
+
+
+def _simulate(model, x0, u_seq, v_seq):
+    """y(k+1..k+p) of x+ = A x + B u + Bv v, y = C x, stacked."""
+    A, B, Bv, Cy = model
+    x, ys = x0.copy(), []
+    for u, v in zip(u_seq, v_seq, strict=True):
+        x = A @ x + B @ u + Bv @ v
+        ys.append(Cy @ x)
+    return np.concatenate(ys)
+
+
+def _responses(model, p, SU):
+    """Y = Yw w + Yz dU, each column by one simulation (superposition)."""
+    A, B, Bv, Cy = model
+    nx, nu, ny, nv = A.shape[0], B.shape[1], Cy.shape[0], Bv.shape[1]
+    nw = nx + nu + p * ny + p * nv
+    zeros_u, zeros_v = np.zeros((p, nu)), np.zeros((p, nv))
+    Yw = np.zeros((p * ny, nw))
+    for j in range(nx):
+        Yw[:, j] = _simulate(model, np.eye(nx)[j], zeros_u, zeros_v)
+    for j in range(nu):
+        u_seq = np.zeros((p, nu))
+        u_seq[:, j] = 1.0
+        Yw[:, nx + j] = _simulate(model, np.zeros(nx), u_seq, zeros_v)
+    for j in range(p * nv):
+        Yw[:, nx + nu + p * ny + j] = _simulate(model, np.zeros(nx), zeros_u, np.eye(p * nv)[j].reshape(p, nv))
+    Yz = np.column_stack([_simulate(model, np.zeros(nx), SU[:, j].reshape(p, nu), zeros_v)
+                          for j in range(SU.shape[1])])
+    return Yw, Yz
+
+
+def _reference_cost(cfg, nu, ny, SU, DU, Yw, Yz, Uw, Rw):
+    """J = |Wy (Yw w + Yz dU - R)|^2 + |Wdu DU dU|^2 + |Wu (Uw w + SU dU - ut)|^2 + rho eps^2
+    = 2 (1/2 z'Hz + g'z) + const, g = Gw [w; 1] (the last column: the constant, u_target)."""
+    nmov, nw = SU.shape[1], Yw.shape[1]
     wy, wdu, wu = (cfg.expand(n, k).reshape(-1) ** 2 for n, k in
                    (("y_weights", ny), ("du_weights", nu), ("u_weights", nu)))
     ut = cfg.expand("u_target", nu).reshape(-1)
-    rho = cfg.resolved_rho_eps()
-    # J = |Wy (Yw w + Yz dU - R)|^2 + |Wdu DU dU|^2 + |Wu (Uw w + SU dU - ut)|^2 + rho eps^2
-    #   = 2 (1/2 z'Hz + g'z) + const
-    H = np.zeros((nz, nz))
+    H = np.zeros((nmov + 1, nmov + 1))
     H[:nmov, :nmov] = Yz.T @ (wy[:, None] * Yz) + DU.T @ (wdu[:, None] * DU) + SU.T @ (wu[:, None] * SU)
-    H[-1, -1] = rho
-    Gw = np.zeros((nz, nw + 1))                    # last column: the constant (u_target)
+    H[-1, -1] = cfg.resolved_rho_eps()
+    Gw = np.zeros((nmov + 1, nw + 1))
     Gw[:nmov, :nw] = Yz.T @ (wy[:, None] * (Yw - Rw)) + SU.T @ (wu[:, None] * Uw)
     Gw[:nmov, nw] = -SU.T @ (wu * ut)
     Gw[-1, nw] += 0.5 * cfg.slack_linear_weight
+    return H, Gw
 
+
+def _reference_rows(families, nmov, nw):
+    """C z >= d0 + Dw [w; 1] from lo - vlo eps <= Cz dU + Ew w <= hi + vhi eps, row by row
+    (one row per finite side), then eps >= 0; the same row twice (u(k+i) within a block,
+    after the last move) is one constraint: one copy is kept, or the active-set method can
+    cycle between the copies."""
     rows_C, rows_d0, rows_Dw = [], [], []
-
-    def add(Cz, Ew, lo, hi, vlo, vhi):
-        """lo - vlo eps <= Cz dU + Ew w <= hi + vhi eps, row by row."""
+    for Cz, Ew, lo, hi, vlo, vhi in families:
         for i in range(Cz.shape[0]):
             if np.isfinite(lo[i]):               # Cz dU + vlo eps >= lo - Ew w
                 rows_C.append(np.append(Cz[i], vlo[i]))
@@ -161,25 +193,14 @@ def reference_qp(ctrl: MPC) -> RefQP:
                 rows_C.append(np.append(-Cz[i], vhi[i]))
                 rows_d0.append(-hi[i])
                 rows_Dw.append(Ew[i])
-
-    def E(n, k):
-        return cfg.expand(n, k).reshape(-1)
-    add(SU, Uw, E("u_min", nu), E("u_max", nu), E("u_min_ecr", nu), E("u_max_ecr", nu))
-    add(DU, np.zeros((p * nu, nw)), E("rate_min", nu) * cfg.Ts, E("rate_max", nu) * cfg.Ts,
-        E("rate_min_ecr", nu), E("rate_max_ecr", nu))
-    i0 = (cfg.y_bound_start - 1) * ny
-    add(Yz[i0:], Yw[i0:], E("y_min", ny)[i0:], E("y_max", ny)[i0:], E("y_min_ecr", ny)[i0:],
-        E("y_max_ecr", ny)[i0:])
     rows_C.append(np.append(np.zeros(nmov), 1.0))
     rows_d0.append(0.0)
     rows_Dw.append(np.zeros(nw))
     Dw = np.hstack([np.array(rows_Dw), np.zeros((len(rows_Dw), 1))])
     C, d0 = np.array(rows_C), np.array(rows_d0)
-    # The same row twice (u(k+i) within a block, after the last move) is one constraint:
-    # keep one copy, or the active-set method below can cycle between the copies.
     _, keep = np.unique(np.hstack([C, d0[:, None], Dw]), axis=0, return_index=True)
     keep = np.sort(keep)
-    return RefQP(H, Gw, C[keep], d0[keep], Dw[keep], nmov)
+    return C[keep], d0[keep], Dw[keep]
 
 
 # ---------------------------------------------------------------------------- the solver
@@ -197,50 +218,75 @@ def kkt_certified(H, g, C, d, z, lam, tol=1e-10) -> bool:
 def active_set_qp(H, g, C, d, z0, max_iter=1000):
     """Primal active set (Nocedal & Wright Alg. 16.3) from a feasible z0: (z, lam)."""
     z = z0.astype(float).copy()
-    n = z.size
-    rs = C @ z - d
-    W: list[int] = []
-    for i in np.flatnonzero(rs <= 1e-12 * (1.0 + np.abs(d))):     # independent active rows
-        if np.linalg.matrix_rank(C[W + [int(i)]]) == len(W) + 1 and len(W) < n:
-            W.append(int(i))
+    W = _initial_working_set(C, d, z)
     at_min = False                               # z minimises the EQP of W (a full step was taken)
     for _ in range(max_iter):
-        # EQP on the working set by the null-space method: the step lies in null(C_W)
-        # exactly, whatever the conditioning; the multipliers from C_W' lam = H z + g.
-        Cw = C[W]
-        grad = H @ z + g
-        Z = np.linalg.qr(Cw.T, mode="complete")[0][:, len(W):] if W else np.eye(n)
-        step = Z @ np.linalg.solve(Z.T @ H @ Z, -(Z.T @ grad)) if Z.shape[1] else np.zeros(n)
+        step = _eqp_step(H, g, C, W, z)
         if at_min or np.abs(step).max() <= 1e-12 * (1.0 + np.abs(z).max()):
             at_min = False
             z = z + step                         # a rounding-level correction at most
-            if not W:
-                return z, np.zeros(C.shape[0])
-            lam_w = np.linalg.lstsq(Cw.T, H @ z + g, rcond=None)[0]
-            neg = -1e-12 * (1.0 + np.abs(lam_w).max())
-            if lam_w.min() >= neg:
-                lam = np.zeros(C.shape[0])
-                lam[W] = np.maximum(lam_w, 0.0)
+            lam, drop = _multipliers(H, g, C, W, z)
+            if drop is None:
                 return z, lam
-            # Bland's rule (against cycling on degenerate vertices): drop the lowest-index
-            # row with a negative multiplier
-            W.pop(min((W[j], j) for j in np.flatnonzero(lam_w < neg))[1])
+            W.pop(drop)
             continue
-        Cp = C @ step
-        slack = C @ z - d
-        alpha, block = 1.0, -1
-        for i in np.flatnonzero(Cp < -1e-15 * (1.0 + np.abs(C).max(axis=1) * np.abs(step).max())):
-            if i in W:
-                continue
-            a = max(slack[i], 0.0) / -Cp[i]
-            if a < alpha - 1e-15:            # ties: the lowest index (Bland)
-                alpha, block = a, int(i)
+        alpha, block = _ratio_test(C, d, z, step, W)
         z = z + alpha * step
         if block >= 0:
             W.append(block)
         else:
             at_min = True
     raise RuntimeError("active set: no convergence")
+
+
+def _initial_working_set(C, d, z):
+    """Linearly independent rows active at z (at most n of them)."""
+    rs = C @ z - d
+    W: list[int] = []
+    for i in np.flatnonzero(rs <= 1e-12 * (1.0 + np.abs(d))):
+        if np.linalg.matrix_rank(C[W + [int(i)]]) == len(W) + 1 and len(W) < z.size:
+            W.append(int(i))
+    return W
+
+
+def _eqp_step(H, g, C, W, z):
+    """The step to the minimiser of the EQP on the working set, by the null-space method:
+    it lies in null(C_W) exactly, whatever the conditioning."""
+    n = z.size
+    Z = np.linalg.qr(C[W].T, mode="complete")[0][:, len(W):] if W else np.eye(n)
+    if not Z.shape[1]:
+        return np.zeros(n)
+    return Z @ np.linalg.solve(Z.T @ H @ Z, -(Z.T @ (H @ z + g)))
+
+
+def _multipliers(H, g, C, W, z):
+    """(lam, None) when the working set's multipliers from C_W' lam = H z + g are all >= 0
+    (z is optimal), else (None, the position in W of the row to drop): Bland's rule against
+    cycling on degenerate vertices, the lowest-index row with a negative multiplier."""
+    lam = np.zeros(C.shape[0])
+    if not W:
+        return lam, None
+    lam_w = np.linalg.lstsq(C[W].T, H @ z + g, rcond=None)[0]
+    neg = -1e-12 * (1.0 + np.abs(lam_w).max())
+    if lam_w.min() >= neg:
+        lam[W] = np.maximum(lam_w, 0.0)
+        return lam, None
+    return None, min((W[j], j) for j in np.flatnonzero(lam_w < neg))[1]
+
+
+def _ratio_test(C, d, z, step, W):
+    """(alpha, blocking row or -1): the longest step <= 1 along ``step`` that keeps every row
+    outside W feasible; ties go to the lowest index (Bland)."""
+    Cp = C @ step
+    slack = C @ z - d
+    alpha, block = 1.0, -1
+    for i in np.flatnonzero(Cp < -1e-15 * (1.0 + np.abs(C).max(axis=1) * np.abs(step).max())):
+        if i in W:
+            continue
+        a = max(slack[i], 0.0) / -Cp[i]
+        if a < alpha - 1e-15:
+            alpha, block = a, int(i)
+    return alpha, block
 
 
 def reference_solve(q: RefQP, w: np.ndarray):
