@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from .config import MPCConfig
 from .model import LinearModel
 from .schema import INTERNAL, check_keys, check_table, label, rule, settings, validate
 from .types import ControlStep, QPStatus
@@ -85,7 +86,8 @@ class PIDConfig:
     command and the vehicle descends at about ``U pitch_limit_rad = 1.5`` m/s. ki_depth =
     0.004 rad/(m s) inside a 1 m band removes the steady offset of a constant vertical
     current or buoyancy offset (time constant of the order of a minute). The limits are
-    those of the constrained MPC: |delta| <= 0.4 rad, 0.5 rad/s; the pitch command limit
+    those of the constrained MPC, read from its configuration (:meth:`with_plane_limits`;
+    |delta| <= 0.4 rad, 0.5 rad/s in controller.toml when this was tuned); the pitch command limit
     0.3 rad leaves room under the MPC's soft 0.35 rad pitch bound for the inner loop's
     overshoot.
 
@@ -103,8 +105,8 @@ class PIDConfig:
         ki_pitch: pitch integral gain, rad of plane per (rad s).
         kd_pitch: pitch-rate gain, rad of plane per (rad/s).
         pitch_rate_filter_s: time constant of the pitch-rate filter, s.
-        delta_limit_rad: stern-plane angle limit, rad.
-        delta_rate_limit_rad_s: stern-plane rate limit, rad/s (``inf``: none).
+        delta_limit_rad: stern-plane angle limit, rad (None: the MPC's, see with_plane_limits).
+        delta_rate_limit_rad_s: stern-plane rate limit, rad/s (``inf``: none; None: the MPC's).
         source: where the values came from (error messages only; not a setting).
     """
 
@@ -120,8 +122,10 @@ class PIDConfig:
     ki_pitch: float = field(default=0.0, metadata=_GAIN)
     kd_pitch: float = field(default=0.1, metadata=_GAIN)
     pitch_rate_filter_s: float = field(default=0.1, metadata=_GAIN)
-    delta_limit_rad: float = field(default=0.4, metadata=_LIMIT)
-    delta_rate_limit_rad_s: float = field(default=0.5, metadata=rule(0.0, lo_open=True, finite=False))
+    # The plane's limits are the constrained MPC's (controller.toml [constraints]): None here
+    # means "those of the MPC configuration the PID flies beside" (with_plane_limits).
+    delta_limit_rad: float | None = field(default=None, metadata=_LIMIT)
+    delta_rate_limit_rad_s: float | None = field(default=None, metadata=rule(0.0, lo_open=True, finite=False))
     source: str = field(default="<code>", compare=False, repr=False, metadata=INTERNAL)
 
     def __post_init__(self) -> None:
@@ -138,6 +142,24 @@ class PIDConfig:
         """Plain TOML-friendly dict of every setting (round-trips with :meth:`from_mapping`)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "source"}
 
+    def with_plane_limits(self, mpc: MPCConfig) -> "PIDConfig":
+        """This config with the plane limits it leaves unset (None) taken from ``mpc``'s input
+        bounds, the one place they are written (controller.toml [constraints]): |delta| <=
+        min(|u_min|, |u_max|), rate min(|rate_min|, |rate_max|) (first sample, first input)."""
+        if self.delta_limit_rad is not None and self.delta_rate_limit_rad_s is not None:
+            return self
+        return dataclasses.replace(
+            self,
+            delta_limit_rad=_symmetric_bound(mpc, "u_min", "u_max") if self.delta_limit_rad is None
+            else self.delta_limit_rad,
+            delta_rate_limit_rad_s=_symmetric_bound(mpc, "rate_min", "rate_max") if self.delta_rate_limit_rad_s is None
+            else self.delta_rate_limit_rad_s)
+
+
+def _symmetric_bound(mpc: MPCConfig, lo: str, hi: str) -> float:
+    """min(|lo|, |hi|) of an MPC bound pair at its first sample and input (inf: none)."""
+    return float(min(abs(mpc.expand(lo, 1)[0, 0]), abs(mpc.expand(hi, 1)[0, 0])))
+
 
 def _clip(value: float, limit: float) -> float:
     """``value`` clipped to [-limit, limit] (plain floats: np.clip costs microseconds)."""
@@ -152,6 +174,8 @@ class CascadedPID:
             output order (``output_names`` must contain ``"z"`` and ``"theta"``) and sizes are
             used - the PID has no internal model.
         config: gains and limits.
+        plane_limits: the MPC configuration whose plane bounds fill the limits ``config``
+            leaves unset (:meth:`PIDConfig.with_plane_limits`); needed unless it sets them.
 
     ``step`` returns a :class:`~mpc.types.ControlStep` with ``status =
     QPStatus.UNCONSTRAINED`` meaning "no QP was solved" (the law is explicit), ``epsilon = 0``,
@@ -163,7 +187,8 @@ class CascadedPID:
     reports ``QPStatus.FALLBACK_HOLD``.
     """
 
-    def __init__(self, model: LinearModel, config: PIDConfig | None = None) -> None:
+    def __init__(self, model: LinearModel, config: PIDConfig | None = None,
+                 plane_limits: MPCConfig | None = None) -> None:
         if not isinstance(model, LinearModel):
             raise TypeError("model: expected a LinearModel")
         config = PIDConfig() if config is None else config
@@ -174,6 +199,14 @@ class CascadedPID:
                 raise ValueError(f"model: output {name!r} is needed by the PID, outputs are {model.output_names}")
         if model.nu != 1:
             raise ValueError(f"model: the PID drives one stern plane (nu = 1), got nu = {model.nu}")
+        if plane_limits is not None:
+            config = config.with_plane_limits(plane_limits)
+        if config.delta_limit_rad is None or config.delta_rate_limit_rad_s is None:
+            raise ValueError("delta_limit_rad/delta_rate_limit_rad_s: not set; give them in the PID's table or "
+                             "pass plane_limits = the MPC configuration whose plane bounds the PID shares "
+                             "(experiments/configs/controller.toml [constraints])")
+        self._lim_d: float = config.delta_limit_rad
+        self._rate_d: float = config.delta_rate_limit_rad_s
         self.config = config
         self.Ts: float = config.Ts
         if model.Ts is None or abs(model.Ts - config.Ts) > 1e-12:
@@ -189,9 +222,11 @@ class CascadedPID:
         self.reset()
 
     @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any], model: LinearModel, source: str = "<mapping>") -> "CascadedPID":
-        """Build from the scenario's ``[controller.pid]`` table (keys of :class:`PIDConfig`)."""
-        return cls(model, PIDConfig.from_mapping(mapping, source=source))
+    def from_mapping(cls, mapping: Mapping[str, Any], model: LinearModel, source: str = "<mapping>",
+                     plane_limits: MPCConfig | None = None) -> "CascadedPID":
+        """Build from the scenario's ``[controller.pid]`` table (keys of :class:`PIDConfig`);
+        the limits it leaves unset from ``plane_limits`` (see :meth:`PIDConfig.with_plane_limits`)."""
+        return cls(model, PIDConfig.from_mapping(mapping, source=source), plane_limits)
 
     # ------------------------------------------------------------------ protocol
     def reset(self, u_prev: np.ndarray | None = None, x0: np.ndarray | None = None) -> None:
@@ -258,8 +293,8 @@ class CascadedPID:
 
         # Inner loop: pitch error and pitch rate -> plane angle.
         e_t = theta_c - theta
-        lim_d = cfg.delta_limit_rad
-        d_rate = cfg.delta_rate_limit_rad_s * Ts
+        lim_d = self._lim_d
+        d_rate = self._rate_d * Ts
         lo = max(-lim_d, self._u_prev - d_rate)
         hi = min(lim_d, self._u_prev + d_rate)
         pre_d = cfg.kp_pitch * e_t + cfg.ki_pitch * self._int_theta - cfg.kd_pitch * self._q

@@ -11,10 +11,14 @@ from auvsim.sim.closed_loop import run_closed_loop
 from auvsim.sim.factories import build_controller, paper_plant
 from auvsim.results.metrics import Bounds, run_metrics
 from auvsim.config.scenario import scenario_from_mapping
-from mpc import paper_model
+from auvsim.paths import CONTROLLER_TOML
+from mpc import load_controller_configs, paper_model
 from mpc.model import PAPER_A, PAPER_B
 from mpc.pid import CascadedPID, PIDConfig
 from mpc.types import QPStatus
+
+#: The plane limits the PID shares with the constrained MPC (their one source).
+LIMITS = load_controller_configs(str(CONTROLLER_TOML))["constrained"]
 
 
 def _scenario(duration_s: float = 120.0, step_to: float = 20.0, noise: float = 0.0, current_down: float = 0.0,
@@ -30,7 +34,7 @@ def _scenario(duration_s: float = 120.0, step_to: float = 20.0, noise: float = 0
 
 
 def _fly(scenario, config: PIDConfig | None = None, seed: int = 0):
-    ctrl = CascadedPID(paper_model(), config or PIDConfig())
+    ctrl = CascadedPID(paper_model(), config or PIDConfig(), plane_limits=LIMITS)
     return run_closed_loop(scenario, paper_plant(), ctrl, seed=seed), ctrl
 
 
@@ -109,7 +113,8 @@ def test_limits_never_exceeded_under_random_measurements() -> None:
     rng = np.random.default_rng(3)
     cfg = PIDConfig(kp_depth=1.0, ki_depth=0.1, kd_depth=0.5, kp_pitch=5.0, ki_pitch=1.0, kd_pitch=2.0,
                     integrator_band_m=math.inf)
-    ctrl = CascadedPID(paper_model(), cfg)
+    ctrl = CascadedPID(paper_model(), cfg, plane_limits=LIMITS)
+    cfg = ctrl.config                       # with the limits filled in
     ctrl.reset(u_prev=np.array([0.0]))
     u_prev = 0.0
     for _k in range(3000):
@@ -129,7 +134,7 @@ def test_anti_windup_keeps_integrators_bounded_and_recovers_at_once() -> None:
     stays within the pitch limit and the command leaves saturation one sample after the
     error changes sign (a wound-up integrator would hold it for ~ I / error samples)."""
     cfg = PIDConfig(ki_depth=0.02, integrator_band_m=math.inf)
-    ctrl = CascadedPID(paper_model(), cfg)
+    ctrl = CascadedPID(paper_model(), cfg, plane_limits=LIMITS)
     ctrl.reset()
     r = np.array([[20.0, 0.0]])
     for _ in range(int(1000 / cfg.Ts)):
@@ -142,7 +147,7 @@ def test_anti_windup_keeps_integrators_bounded_and_recovers_at_once() -> None:
 
 def test_integrator_band_freezes_depth_integrator_far_from_target() -> None:
     cfg = PIDConfig(integrator_band_m=1.0)
-    ctrl = CascadedPID(paper_model(), cfg)
+    ctrl = CascadedPID(paper_model(), cfg, plane_limits=LIMITS)
     r = np.array([[20.0, 0.0]])
     for _ in range(100):
         ctrl.step(np.array([15.0, 0.0]), r)
@@ -154,7 +159,7 @@ def test_integrator_band_freezes_depth_integrator_far_from_target() -> None:
 
 def test_control_step_record_follows_the_interface() -> None:
     model = paper_model()
-    ctrl = CascadedPID(model)
+    ctrl = CascadedPID(model, plane_limits=LIMITS)
     step = ctrl.step(np.array([10.0, 0.0]), np.array([[12.0, 0.0]]))
     assert ctrl.config.p == 1 and ctrl.Ts == ctrl.config.Ts
     assert step.status is QPStatus.UNCONSTRAINED and step.epsilon == 0.0 and step.iterations == 0
@@ -164,7 +169,7 @@ def test_control_step_record_follows_the_interface() -> None:
     assert step.innovation.shape == (model.ny,) and np.all(step.innovation == 0.0)
     assert step.u.shape == (1,) and step.u_pred.shape == (1, 1)
     # Output order is read from the model, not assumed.
-    swapped = CascadedPID(paper_model(outputs=("theta", "z")))
+    swapped = CascadedPID(paper_model(outputs=("theta", "z")), plane_limits=LIMITS)
     ctrl.reset()
     a = ctrl.step(np.array([10.0, 0.01]), np.array([[12.0, 0.0]]))
     b = swapped.step(np.array([0.01, 10.0]), np.array([[0.0, 12.0]]))
@@ -172,7 +177,7 @@ def test_control_step_record_follows_the_interface() -> None:
 
 
 def test_non_finite_measurement_holds_the_last_input() -> None:
-    ctrl = CascadedPID(paper_model())
+    ctrl = CascadedPID(paper_model(), plane_limits=LIMITS)
     r = np.array([[20.0, 0.0]])
     u1 = ctrl.step(np.array([10.0, 0.0]), r).u[0]
     held = ctrl.step(np.array([np.nan, 0.0]), r)
@@ -181,7 +186,7 @@ def test_non_finite_measurement_holds_the_last_input() -> None:
 
 def test_reset_restores_a_fresh_controller() -> None:
     scenario = _scenario(duration_s=40.0, noise=0.05)
-    ctrl = CascadedPID(paper_model())
+    ctrl = CascadedPID(paper_model(), plane_limits=LIMITS)
     a = run_closed_loop(scenario, paper_plant(), ctrl, seed=4)
     b = run_closed_loop(scenario, paper_plant(), ctrl, seed=4)  # the runner resets it
     np.testing.assert_array_equal(a.signals["delta_cmd_rad"], b.signals["delta_cmd_rad"])
@@ -198,7 +203,8 @@ def test_reset_restores_a_fresh_controller() -> None:
 ])
 def test_from_mapping_errors_name_key_and_source(mapping: dict, key: str) -> None:
     with pytest.raises(ValueError) as info:
-        CascadedPID.from_mapping(mapping, model=paper_model(), source="scn.toml [controller.pid]")
+        CascadedPID.from_mapping(mapping, model=paper_model(), source="scn.toml [controller.pid]",
+                                 plane_limits=LIMITS)
     assert key in str(info.value) and "scn.toml [controller.pid]" in str(info.value)
 
 
@@ -213,3 +219,16 @@ def test_from_mapping_round_trip_and_scenario_factory() -> None:
 def test_model_without_pitch_output_is_rejected() -> None:
     with pytest.raises(ValueError, match="theta"):
         CascadedPID(paper_model(outputs=("z",)))
+
+
+def test_plane_limits_come_from_the_mpc_configuration() -> None:
+    """One source: unset PID limits are the constrained MPC's input bounds (controller.toml
+    [constraints]); limits the PID's table sets win; no limits at all is a named error."""
+    ctrl = CascadedPID(paper_model(), plane_limits=LIMITS)
+    assert ctrl.config.delta_limit_rad == min(abs(LIMITS.u_min), abs(LIMITS.u_max))
+    assert ctrl.config.delta_rate_limit_rad_s == min(abs(LIMITS.rate_min), abs(LIMITS.rate_max))
+    own = CascadedPID(paper_model(), PIDConfig(delta_limit_rad=0.2), plane_limits=LIMITS)
+    assert own.config.delta_limit_rad == 0.2 and own.config.delta_rate_limit_rad_s == ctrl.config.delta_rate_limit_rad_s
+    with pytest.raises(ValueError, match="delta_limit_rad"):
+        CascadedPID(paper_model())
+    assert build_controller(_scenario(), "pid").config == ctrl.config

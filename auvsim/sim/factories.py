@@ -98,7 +98,9 @@ def build_controller(scenario: Scenario, kind: str | None = None, variant: str |
 
         # The PID samples at the MPC's Ts unless its table says otherwise.
         table = {"Ts": controller_config(scenario).Ts, **dict(scenario.controller.pid)}
-        return CascadedPID.from_mapping(table, model=model, source=f"{scenario.source} [controller.pid]")
+        # ... and shares the constrained MPC's plane limits unless its table sets its own.
+        return CascadedPID.from_mapping(table, model=model, source=f"{scenario.source} [controller.pid]",
+                                        plane_limits=controller_config(scenario, "constrained"))
     raise ScenarioError(f"{scenario.source}: key 'controller.kind' = {kind!r} "
                         f"is not one of {', '.join(CONTROLLER_KINDS)}")
 

@@ -98,8 +98,9 @@ def _sweep_config(study: Study, n_runs: int) -> dict[str, Any]:
     controllers: dict[str, Any] = {}
     for kind in study.all_controllers:
         if kind == "pid":
-            controllers[kind] = PIDConfig.from_mapping(study.base.controller.pid,
-                                                       source="[controller.pid]").to_mapping()
+            controllers[kind] = PIDConfig.from_mapping(study.base.controller.pid, source="[controller.pid]"
+                                                       ).with_plane_limits(controller_config(study.base, "constrained")
+                                                                           ).to_mapping()
         else:
             variant = "unconstrained" if kind == "mpc_unconstrained" else None
             controllers[kind] = controller_config(study.base, variant).to_mapping()
