@@ -54,8 +54,6 @@ from .types import KKT_TOL, ControlStep, QPStatus
 __all__ = ["MPC", "AnalyticMPC"]
 
 _F8 = np.dtype(np.float64)
-_dot = np.dot
-_sum = np.add.reduce
 _max = np.maximum.reduce
 _new = object.__new__
 _set = object.__setattr__          # ControlStep is frozen: records are filled once, here
@@ -145,6 +143,7 @@ class _Base:
             v0 = qp.w_v.start
             Tx[:, v0:v0 + self.nv] = est.Bva
             self._Tx = np.ascontiguousarray(Tx)
+            self._time_update = self._Tx.dot   # bound ndarray.dot(x, out): half np.dot's call cost
         self._layout = _RecordLayout(self)
         self._u_prev = self._s[o_u:o_u + nu]       # u(k-1) until the step writes u(k) here
         self._wu = self._w[qp.w_u]                 # u(k-1) in w; the step carries u(k) over
@@ -315,7 +314,7 @@ class _Base:
         and return the record (its plan is computed when first read)."""
         self._apply()
         if self._prior is not None:                    # xa[k+1|k] = Tx [w; z]
-            _dot(self._Tx, self._wz, out=self._prior)
+            self._time_update(self._wz, self._prior)
         rec = _new(_PlannedStep)
         _set(rec, "_r", self._rec.copy())
         if self._i_wu >= 0:                            # u(k) becomes the next step's u(k-1)
@@ -332,7 +331,11 @@ class _Base:
 
     def _apply(self) -> None:
         """u(k) = u(k-1) + du(k) into s's u slot (MPC clips du(k) to the hard bounds first)."""
-        np.add(self._w[self._w_u], self._z[:self.nu], out=self._u_prev)
+        s = self._s
+        if self._i_wu >= 0:                            # nu = 1: one float addition
+            s[self._o_u] = s[self._i_wu] + s[self._o_z]
+        else:
+            np.add(self._wu, self._z[:self.nu], self._u_prev)
 
 
 class _RecordLayout:
@@ -477,6 +480,10 @@ class MPC(_Base):
         Mst[:, o_g - o_z:] = np.eye(nm)
         self._Mst = Mst
         self._zg = self._s[o_z:o_g + nm]
+        # The step's mat-vecs as bound ndarray.dot(x, out) (half np.dot's call cost, same bits).
+        self._qp_vectors = self._K.dot
+        self._unconstrained_moves = self._Nm.dot
+        self._stationarity = self._Mst.dot
         self._r0 = np.zeros(nm)
         self._nm = nm
         self._s_eps = qp.slack_scale
@@ -538,7 +545,7 @@ class MPC(_Base):
         """One sample; see the class docstring. The returned arrays are not shared."""
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
-        _dot(self._K, self._w, out=self._k)             # [g; l; u; c] = K w
+        self._qp_vectors(self._w, self._k)              # [g; l; u; c] = K w
         self._stepped = True
         status, iters, t_solve, kkt, n_active = self._solve(self._g, self._l, self._u)
         if status is not _ST_SOLVED and not status.ok:  # infeasible: hold u(k-1)
@@ -579,10 +586,10 @@ class MPC(_Base):
     def _certified(self, g: np.ndarray) -> tuple[QPStatus, int, float, float, int]:
         """Step 4a: z = [dU0; 0] into s, SOLVED with no solver call; the reported residual is
         the stationarity residual |Hm dU0 + g_m| / (1 + |g|) (the rows hold, see c)."""
-        _dot(self._Nm, self._gm, out=self._zm)         # z = [dU0; 0]
+        self._unconstrained_moves(self._gm, self._zm)  # z = [dU0; 0], dU0 = Nm g_m
         self._z[-1] = 0.0
         r = self._r0
-        _dot(self._Mst, self._zg, out=r)               # Hm dU0 + g_m, computed
+        self._stationarity(self._zg, r)                # Hm dU0 + g_m, computed
         self._code = self._polish = 0
         return _ST_SOLVED, 0, 0.0, _hypot(*r.tolist()) / (1.0 + _hypot(*g.tolist())), 0
 
@@ -651,6 +658,7 @@ class AnalyticMPC(_Base):
         gain.setflags(write=False)
         self.gain = gain                                             # (nu, nw): eq. 10
         self._K = np.ascontiguousarray(Kmoves)
+        self._moves = self._K.dot                  # dU = Kmoves w (bound ndarray.dot)
         self._zm = self._z[:nm]
 
     @property
@@ -678,5 +686,5 @@ class AnalyticMPC(_Base):
              x_meas: np.ndarray | None = None) -> ControlStep:
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
-        _dot(self._K, self._w, out=self._zm)
+        self._moves(self._w, self._zm)
         return self._finish(0.0, QPStatus.UNCONSTRAINED, 0, 0.0, 0, t0)

@@ -45,7 +45,6 @@ from .model import LinearModel
 if TYPE_CHECKING:
     from .config import MPCConfig
 
-_dot = np.dot
 
 __all__ = ["KalmanEstimator", "FullStateEstimator", "augment_output_disturbances"]
 
@@ -166,8 +165,10 @@ class KalmanEstimator:
         Mc[ny:, :nxa] = np.eye(nxa) - self.M @ self.Ca
         Mc[ny:, nxa:] = self.M
         self._Mc = np.ascontiguousarray(Mc)
+        self._update = self._Mc.dot            # bound ndarray.dot(x, out): half np.dot's call cost
         self._py = np.zeros(nxa + ny)          # [prior; y]
         self._prior = self._py[:nxa]           # a view: the time update writes here
+        self._py_y = self._py[nxa:]
         self._init_pending = False
 
     @classmethod
@@ -209,8 +210,8 @@ class KalmanEstimator:
         if self._init_pending and np.isfinite(y).all():
             self._init_pending = False
             self._prior[: self.nx] = self._pinvC @ y
-        self._py[self.nxa:] = y
-        _dot(self._Mc, self._py, out=out)
+        self._py_y[:] = y
+        self._update(self._py, out)
 
     @property
     def prior_buffer(self) -> np.ndarray:

@@ -48,7 +48,6 @@ import numpy as np
 __all__ = ["KKTCheck"]
 
 _max = np.maximum.reduce      # max of a 1-D array without ndarray.max's Python wrapper
-_dot = np.dot
 _hypot = math.hypot
 _NONE = 1e20                  # a bound at or beyond it is "none" (mpc.qp.QP_INF = 1e30)
 
@@ -87,6 +86,7 @@ class KKTCheck:
         pos = np.full(2 * nc, -1)
         pos[keep] = np.arange(keep.size)
         self._pos: list[int] = pos.tolist()                 # side -> its row of _Mpb, or -1
+        self._stat, self._prim = self._Ms.dot, self._Mpb.dot  # bound ndarray.dot(x, out): cheaper calls
         self._r = np.empty(n)
         self._v = np.empty(keep.size)
         self._n, self._nc = n, nc
@@ -99,8 +99,8 @@ class KKTCheck:
         cost scale). Two mat-vecs into preallocated buffers, the rest on the active rows."""
         nc = self._nc
         r, v = self._r, self._v
-        _dot(self._Ms, s, out=r)                  # H z + g + A' y
-        _dot(self._Mpb, s[nc:], out=v)            # [A z - u; l - A z] on the bounded sides, <= 0
+        self._stat(s, r)                          # H z + g + A' y
+        self._prim(s[nc:], v)                     # [A z - u; l - A z] on the bounded sides, <= 0
         c = 1.0 + _hypot(*g.tolist())            # 2-norms of the few entries: no numpy call
         stat = _hypot(*r.tolist()) / c
         prim = float(_max(v)) if v.size else 0.0
