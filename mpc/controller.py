@@ -54,7 +54,6 @@ from .types import KKT_TOL, ControlStep, QPStatus
 __all__ = ["MPC", "AnalyticMPC"]
 
 _F8 = np.dtype(np.float64)
-_max = np.maximum.reduce
 _new = object.__new__
 _set = object.__setattr__          # ControlStep is frozen: records are filled once, here
 _perf = time.perf_counter
@@ -471,6 +470,8 @@ class MPC(_Base):
         k = self._k                                    # K w = [g; l; u; c] (_parameter_map)
         self._g, self._l, self._u = k[qp.g_rows], k[qp.l_rows], k[qp.u_rows]
         self._c = k[nglu:]
+        # max(c) as c[argmax(c)]: ufunc.reduce costs several times argmax here; a NaN is the max
+        self._c_argmax, self._c_item = self._c.argmax, self._c.item
         self._gm = self._g[:nm]
         # The certificate's stationarity residual Hm dU0 + g_m, one mat-vec on the slice
         # [dU0; eps; u; g_m] of s.
@@ -571,7 +572,7 @@ class MPC(_Base):
                ) -> tuple[QPStatus, int, float, float, int]:
         """(status, iterations, solver time, KKT residual, active rows) of the answer now in
         s (see the module docstring, step 4); a status that is not ok means hold."""
-        if self._certify and (not self._c.size or _max(self._c) <= 0.0):
+        if self._certify and (not self._c.size or self._c_item(self._c_argmax()) <= 0.0):
             return self._certified(g)
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish

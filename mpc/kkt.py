@@ -47,7 +47,6 @@ import numpy as np
 
 __all__ = ["KKTCheck"]
 
-_max = np.maximum.reduce      # max of a 1-D array without ndarray.max's Python wrapper
 _hypot = math.hypot
 _NONE = 1e20                  # a bound at or beyond it is "none" (mpc.qp.QP_INF = 1e30)
 
@@ -89,6 +88,7 @@ class KKTCheck:
         self._stat, self._prim = self._Ms.dot, self._Mpb.dot  # bound ndarray.dot(x, out): cheaper calls
         self._r = np.empty(n)
         self._v = np.empty(keep.size)
+        self._v_argmax, self._v_item = self._v.argmax, self._v.item   # max as v[argmax]: cheaper than reduce
         self._n, self._nc = n, nc
         w0 = nc + gap
         self.layout = (slice(0, nc), slice(w0, w0 + nw), slice(w0 + nw, w0 + nw + n))
@@ -103,7 +103,7 @@ class KKTCheck:
         self._prim(s[nc:], v)                     # [A z - u; l - A z] on the bounded sides, <= 0
         c = 1.0 + _hypot(*g.tolist())            # 2-norms of the few entries: no numpy call
         stat = _hypot(*r.tolist()) / c
-        prim = float(_max(v)) if v.size else 0.0
+        prim = self._v_item(self._v_argmax()) if v.size else 0.0   # max(v) (a NaN is the max)
         y = s[:nc]
         active = y.nonzero()[0]
         comp = 0.0
