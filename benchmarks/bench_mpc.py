@@ -30,9 +30,15 @@ plane-rate bound are active on a good part of the manoeuvre (``active`` = the fr
 steps with a constraint row at its bound or a relaxed soft bound); ``step10`` the paper's
 10 m step.
 
+Before/after: ``--baseline DIR`` imports the ``mpc`` package of another checkout (e.g. a
+``git worktree add --detach /tmp/mpc_base <commit>``) as ``mpc_baseline`` and flies its four
+controllers in the same rotation (rows ``daqp@baseline`` ...; their ``/analytic`` is over the
+baseline's own analytic gain), so that old and new are timed side by side in one process.
+
 Usage::
 
     python benchmarks/bench_mpc.py [--repeats 10] [--p 50] [--scenario step30] [--out r.json]
+                                   [--baseline DIR]
 
 Target (issue 9): daqp at p = 50 on the constraint-active case, step median <= 20 us and
 p99 <= 100 us. Timings depend on the machine and its load: compare rows of one run.
@@ -42,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import importlib.util
 import json
 import os
 import platform
@@ -57,26 +64,49 @@ if str(ROOT) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(ROOT))
 
 from auvsim.paths import CONTROLLER_TOML  # noqa: E402
-from mpc import MPC, AnalyticMPC, load_controller_configs, paper_model  # noqa: E402
+import mpc  # noqa: E402
+from mpc import MPC, paper_model  # noqa: E402
 from mpc.simulate import depth_step_reference, simulate_linear  # noqa: E402
 
 DEPTHS = {"step10": 10.0, "step30": 30.0}
-KINDS = ("daqp", "osqp", "dense", "analytic")
+BASELINE = "@baseline"
 
 
-def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
-    cfgs = load_controller_configs(str(CONTROLLER_TOML))
-    # a blocking vector keeps its moves and gives the last block what p adds or takes
-    def at(c):
+def load_baseline(root: Path):
+    """The ``mpc`` package of the checkout ``root``, imported as ``mpc_baseline``."""
+    init = root / "mpc" / "__init__.py"
+    if not init.is_file():
+        raise SystemExit(f"--baseline {root}: no mpc/__init__.py there")
+    spec = importlib.util.spec_from_file_location("mpc_baseline", init, submodule_search_locations=[str(init.parent)])
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["mpc_baseline"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _controllers(lib, p: int) -> dict:
+    """The four controllers of one mpc package (``lib``) at horizon p."""
+    cfgs = lib.load_controller_configs(str(CONTROLLER_TOML))
+
+    def at(c):  # a blocking vector keeps its moves and gives the last block what p adds or takes
         b = c.blocks
         return c.replace(p=p, m=(*b[:-1], p - sum(b[:-1])) if isinstance(c.m, tuple) else c.m)
     cfg, ucfg = at(cfgs["constrained"]), at(cfgs["unconstrained"])
-    model = paper_model()
+    model = lib.paper_model()
+    return {"daqp": lib.MPC(model, cfg, backend="daqp"), "osqp": lib.MPC(model, cfg, backend="osqp"),
+            "dense": lib.MPC(model, cfg, backend="dense"), "analytic": lib.AnalyticMPC(model, ucfg)}
+
+
+def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0, baseline=None) -> dict:
+    ctrls = _controllers(mpc, p)
+    cfg = ctrls["daqp"].config
     ref = depth_step_reference(2, 0.0, 0.0, DEPTHS[scenario])
     # The measurement sequence to replay: the daqp closed loop (noise-free exact model).
-    loop = simulate_linear(MPC(model, cfg), duration_s, ref)
-    ctrls = {"daqp": MPC(model, cfg, backend="daqp"), "osqp": MPC(model, cfg, backend="osqp"),
-             "dense": MPC(model, cfg, backend="dense"), "analytic": AnalyticMPC(model, ucfg)}
+    loop = simulate_linear(MPC(paper_model(), cfg), duration_s, ref)
+    if baseline is not None:
+        ctrls.update({k + BASELINE: c for k, c in _controllers(baseline, p).items()})
+    KINDS = tuple(ctrls)
     step_s = {k: [] for k in KINDS}
     cpu_s = {k: [] for k in KINDS}
     solve_s = {k: [] for k in KINDS}
@@ -94,7 +124,7 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
         try:
             for k in range(loop.y.shape[0]):
                 y, r = loop.y[k], loop.r[k]
-                order = KINDS[k % 4:] + KINDS[:k % 4]      # rotate who goes first
+                order = KINDS[k % len(KINDS):] + KINDS[:k % len(KINDS)]   # rotate who goes first
                 for name in order:
                     c0 = cpu()
                     t0 = perf()
@@ -113,9 +143,10 @@ def run(scenario: str, p: int, repeats: int, duration_s: float = 40.0) -> dict:
         finally:
             gc.enable()
     rows = []
-    floor = float(np.median(step_s["analytic"])) * 1e6
-    floor_cpu = float(np.median(cpu_s["analytic"])) * 1e6
     for name in KINDS:
+        tag = BASELINE if name.endswith(BASELINE) else ""
+        floor = float(np.median(step_s["analytic" + tag])) * 1e6     # the same package's analytic gain
+        floor_cpu = float(np.median(cpu_s["analytic" + tag])) * 1e6
         t = np.array(step_s[name]) * 1e6
         s = np.array(solve_s[name]) * 1e6
         tc = np.array(cpu_s[name]) * 1e6
@@ -145,14 +176,14 @@ def print_table(res: dict) -> None:
     print(f"scenario {res['scenario']}, p = {res['p']}, blocks {res['m']}, {res['n_variables']} "
           f"QP variables, {res['n_constraint_rows']} constraint rows, constraints active on "
           f"{100 * res['active_fraction']:.0f} % of steps")
-    hdr = (f"{'backend':<10}{'steps':>7}{'step med':>10}{'p90':>9}{'p99':>9}{'max':>9}"
+    hdr = (f"{'backend':<19}{'steps':>7}{'step med':>10}{'p90':>9}{'p99':>9}{'max':>9}"
            f"{'cpu med':>9}{'cpu p99':>9}{'/analytic':>10}{'cpu /an.':>9}"
            f"{'solver med':>12}{'solver p99':>12}{'outside':>9}  {'max |u - u_daqp|':>17}  status")
     print(hdr)
     print("-" * len(hdr))
     for r in res["rows"]:
         st = ",".join(f"{k}:{v}" for k, v in sorted(r["status_counts"].items()))
-        print(f"{r['backend']:<10}{r['n_steps']:>7}{r['step_us_median']:>10.1f}{r['step_us_p90']:>9.1f}"
+        print(f"{r['backend']:<19}{r['n_steps']:>7}{r['step_us_median']:>10.1f}{r['step_us_p90']:>9.1f}"
               f"{r['step_us_p99']:>9.1f}{r['step_us_max']:>9.1f}{r['cpu_us_median']:>9.1f}{r['cpu_us_p99']:>9.1f}"
               f"{r['median_over_analytic']:>10.2f}{r['cpu_median_over_analytic']:>9.2f}{r['solver_us_median']:>12.1f}"
               f"{r['solver_us_p99']:>12.1f}{100 * r['outside_share']:>8.0f}%  "
@@ -175,12 +206,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--p", type=int, default=50, help="prediction horizon")
     ap.add_argument("--scenario", default="step30", choices=sorted(DEPTHS))
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="another checkout whose mpc package flies beside this one (before/after)")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
     if args.p < 2:
         ap.error("--p must be >= 2 (control horizon 2)")
-    res = run(args.scenario, args.p, args.repeats)
+    res = run(args.scenario, args.p, args.repeats,
+              baseline=None if args.baseline is None else load_baseline(args.baseline))
     print_table(res)
     d = res["rows"][0]
     verdict = d["step_us_median"] <= 20.0 and d["step_us_p99"] <= 100.0
