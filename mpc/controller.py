@@ -9,15 +9,19 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
      case is a few type and shape comparisons and one finiteness test on the whole buffer);
   2. estimator (:mod:`mpc.estimator`, the one Kalman filter), one mat-vec:
      [e; xa[k|k]] = [[-C_a, I], [I - M C_a, M]] [xa[k|k-1]; y(k)];
-  3. QP parameter vector w = [xa[k|k]; u(k-1); r; v; 1] and, in one mat-vec, the QP's
-     vectors [g; l; u] = K w (:mod:`mpc.qp`);
+  3. QP parameter vector w = [xa[k|k]; u(k-1); r; v; 1] (u(k-1) written there by the
+     previous step) and, in one mat-vec, the QP's vectors [g; l; u] (:mod:`mpc.qp`) and the
+     certificate's row violations c: [g; l; u; c] = K w;
   4. solve (MPC):
      a. certificate: the moves' unconstrained minimiser dU0 = -Hm^-1 g_m with eps = 0 is
-        the QP's exact optimum when it satisfies every row (checked with the KKT check's
-        primal map, one mat-vec; the slack is decoupled from the moves and its linear cost
-        is >= 0, so eps = 0 is optimal too); its stationarity residual Hm dU0 + g_m is
-        computed and reported. SOLVED, no solver call (iterations 0, solver_status 0).
-        Not for the "dense" reference backend, which always solves;
+        the QP's exact optimum when it satisfies every row: c = [A z0 - u; l - A z0] on the
+        sides with a bound, z0 = [dU0; 0], as the map K_c = [A_m N_m K_g - K_u; ...] of w
+        (its values are the step's A z0 - u up to rounding, ~1e-16 of the rows' size), all
+        <= 0 (the slack is decoupled from the moves and its linear cost is >= 0, so eps = 0
+        is optimal too); then dU0 = N_m g_m (one mat-vec) and its stationarity residual
+        Hm dU0 + g_m (one mat-vec) is computed and reported. SOLVED, no solver call
+        (iterations 0, solver_status 0). Not for the "dense" reference backend, which
+        always solves;
      b. otherwise the primary backend's answer is used only if its KKT residual
         (:mod:`mpc.kkt`, two mat-vecs on the stacked buffer) is within the backend's
         tolerance; otherwise the exact solver solves the same QP (SOLVED_EXACT_FALLBACK);
@@ -29,10 +33,13 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
      plan Y = f(w) + G dU, U = u(k-1) + Mb dU (one mat-vec on [w; z]) is computed when
      y_pred or u_pred is first read.
 
-Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu)]
-(duals, innovation, parameters, QP variables z = [dU; eps_s], applied input) so that the
-fused maps above read and write slices of it, not copies; nothing is allocated per step but
-the record's copy of s[nc:] and what the solver returns.
+Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]
+(duals, innovation, parameters, QP variables z = [dU; eps_s], applied input, K w) so that
+the fused maps above read and write slices of it, not copies; nothing is allocated per step
+but the record's copy of [e; w; z; u] and what the solver returns. Per-step cost on a slow
+machine is the number of numpy calls, not their arithmetic: the mat-vecs are bound
+``ndarray.dot(x, out)`` methods (half ``np.dot``'s call cost, the same bits), maxima are
+``v[argmax(v)]``, small norms and the finiteness test run on Python floats.
 """
 
 from __future__ import annotations
