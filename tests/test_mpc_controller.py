@@ -517,6 +517,14 @@ def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answe
         _, g, l, u = replay.last_qp()
         certified = st2.iterations == 0 and st2.solver_status == 0
         kinds["certificate" if certified else "solver"] += 1
+        # certified exactly when the unconstrained minimiser meets every row (computed here
+        # from (H, g, A, l, u), not from the controller's fused certificate rows)
+        nm = ctrl.qp.n_moves
+        z0 = np.zeros(ctrl.qp.nz)
+        z0[:nm] = -np.linalg.solve(ctrl.qp.H[:nm, :nm], g[:nm])
+        Az = ctrl.qp.A @ z0
+        violation = max(np.max(Az - u), np.max((l - Az)[:-1]))    # the last row: eps >= 0, eps = 0
+        assert violation <= 1e-12 if certified else violation > -1e-12
         assert st2.status is QPStatus.SOLVED and st2.kkt_residual <= mpc.KKT_TOL
         if certified:
             assert st2.n_active == 0 and st2.epsilon == 0.0
