@@ -9,15 +9,19 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
      case is a few type and shape comparisons and one finiteness test on the whole buffer);
   2. estimator (:mod:`mpc.estimator`, the one Kalman filter), one mat-vec:
      [e; xa[k|k]] = [[-C_a, I], [I - M C_a, M]] [xa[k|k-1]; y(k)];
-  3. QP parameter vector w = [xa[k|k]; u(k-1); r; v; 1] and, in one mat-vec, the QP's
-     vectors [g; l; u] = K w (:mod:`mpc.qp`);
+  3. QP parameter vector w = [xa[k|k]; u(k-1); r; v; 1] (u(k-1) written there by the
+     previous step) and, in one mat-vec, the QP's vectors [g; l; u] (:mod:`mpc.qp`) and the
+     certificate's row violations c: [g; l; u; c] = K w;
   4. solve (MPC):
      a. certificate: the moves' unconstrained minimiser dU0 = -Hm^-1 g_m with eps = 0 is
-        the QP's exact optimum when it satisfies every row (checked with the KKT check's
-        primal map, one mat-vec; the slack is decoupled from the moves and its linear cost
-        is >= 0, so eps = 0 is optimal too); its stationarity residual Hm dU0 + g_m is
-        computed and reported. SOLVED, no solver call (iterations 0, solver_status 0).
-        Not for the "dense" reference backend, which always solves;
+        the QP's exact optimum when it satisfies every row: c = [A z0 - u; l - A z0] on the
+        sides with a bound, z0 = [dU0; 0], as the map K_c = [A_m N_m K_g - K_u; ...] of w
+        (its values are the step's A z0 - u up to rounding, ~1e-16 of the rows' size), all
+        <= 0 (the slack is decoupled from the moves and its linear cost is >= 0, so eps = 0
+        is optimal too); then dU0 = N_m g_m (one mat-vec) and its stationarity residual
+        Hm dU0 + g_m (one mat-vec) is computed and reported. SOLVED, no solver call
+        (iterations 0, solver_status 0). Not for the "dense" reference backend, which
+        always solves;
      b. otherwise the primary backend's answer is used only if its KKT residual
         (:mod:`mpc.kkt`, two mat-vecs on the stacked buffer) is within the backend's
         tolerance; otherwise the exact solver solves the same QP (SOLVED_EXACT_FALLBACK);
@@ -29,10 +33,13 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
      plan Y = f(w) + G dU, U = u(k-1) + Mb dU (one mat-vec on [w; z]) is computed when
      y_pred or u_pred is first read.
 
-Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu)]
-(duals, innovation, parameters, QP variables z = [dU; eps_s], applied input) so that the
-fused maps above read and write slices of it, not copies; nothing is allocated per step but
-the record's copy of s[nc:] and what the solver returns.
+Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]
+(duals, innovation, parameters, QP variables z = [dU; eps_s], applied input, K w) so that
+the fused maps above read and write slices of it, not copies; nothing is allocated per step
+but the record's copy of [e; w; z; u] and what the solver returns. Per-step cost on a slow
+machine is the number of numpy calls, not their arithmetic: the mat-vecs are bound
+``ndarray.dot(x, out)`` methods (half ``np.dot``'s call cost, the same bits), maxima are
+``v[argmax(v)]``, small norms and the finiteness test run on Python floats.
 """
 
 from __future__ import annotations
@@ -54,13 +61,12 @@ from .types import KKT_TOL, ControlStep, QPStatus
 __all__ = ["MPC", "AnalyticMPC"]
 
 _F8 = np.dtype(np.float64)
-_dot = np.dot
-_sum = np.add.reduce
-_max = np.maximum.reduce
 _new = object.__new__
 _set = object.__setattr__          # ControlStep is frozen: records are filled once, here
 _perf = time.perf_counter
 _SOLVED = Outcome.SOLVED
+_INFEASIBLE = Outcome.INFEASIBLE
+_hypot = math.hypot
 _ST_SOLVED = QPStatus.SOLVED
 _ST_UNC = QPStatus.UNCONSTRAINED
 _ST_FB = QPStatus.SOLVED_EXACT_FALLBACK
@@ -100,21 +106,24 @@ class _Base:
         self._nm = qp.n_moves
         nc, nw, nz = qp.nc, qp.nw, qp.nz
         ny, nxa = self.ny, est.nxa
-        # s = [y (nc); e (ny); w (nw); z (nz); u (nu)]: duals, innovation, parameters, QP
-        # variables, applied input (see the module docstring).
+        # s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]: duals, innovation, parameters, QP
+        # variables, applied input, and the QP vectors k = K w of the step's parameter map
+        # (MPC: [g; l; u; c], see MPC._parameter_map; empty for AnalyticMPC), so that the
+        # certificate's stationarity map reads z and g in one slice (module docstring).
         self._o_e = nc
         self._o_w = o_w = nc + ny
         self._o_z = o_z = o_w + nw
         self._o_u = o_u = o_z + nz
-        self._s = np.zeros(o_u + nu)
+        self._K: np.ndarray = self._parameter_map()
+        self._s = np.zeros(o_u + nu + self._K.shape[0])
+        self._k = self._s[o_u + nu:]               # K w
         self._y = self._s[:nc]                     # views into s
         self._ew = self._s[nc:o_w + nxa]           # [e; xa[k|k]], the estimator's output
         self._w = self._s[o_w:o_z]
         self._z = self._s[o_z:o_u]
         self._wz = self._s[o_w:o_u]                # [w; z]
         self._ewz = self._s[nc:o_u]                # [e; w; z]: what the finite check reads
-        self._ones = np.ones(o_u - nc)
-        self._rec = self._s[nc:]                   # [e; w; z; u]: one copy per step record
+        self._rec = self._s[nc:o_u + nu]           # [e; w; z; u]: one copy per step record
         self._w[qp.w_one] = 1.0
         self._wr = self._w[qp.w_r]                 # views into w
         self._wv = self._w[qp.w_v]
@@ -140,8 +149,11 @@ class _Base:
             v0 = qp.w_v.start
             Tx[:, v0:v0 + self.nv] = est.Bva
             self._Tx = np.ascontiguousarray(Tx)
+            self._time_update = self._Tx.dot   # bound ndarray.dot(x, out): half np.dot's call cost
         self._layout = _RecordLayout(self)
-        self._u_prev = self._s[o_u:]               # u(k-1) until the step writes u(k) here
+        self._u_prev = self._s[o_u:o_u + nu]       # u(k-1) until the step writes u(k) here
+        self._wu = self._w[qp.w_u]                 # u(k-1) in w; the step carries u(k) over
+        self._i_wu = o_w + qp.w_u.start if nu == 1 else -1   # ... as one scalar when nu = 1
         self._y_shape = (ny,)
         self._x_shape = (self.nx,)
         self._r_shape = (ny,) if qp.w_r.stop - qp.w_r.start == ny else None
@@ -168,6 +180,7 @@ class _Base:
                 raise ValueError(f"x0: expected {self.nx} finite values, got {x0!r}")
             x0 = xs.reshape(self.nx)
         self._u_prev[:] = 0.0 if u_prev is None else np.asarray(u_prev, float).reshape(self.nu)
+        self._wu[:] = self._u_prev
         self.estimator.reset(x0)
         self._reset_solver()
 
@@ -198,6 +211,10 @@ class _Base:
     def _reset_solver(self) -> None:  # overridden
         pass
 
+    def _parameter_map(self) -> np.ndarray:  # overridden
+        """The (nk, nw) map K whose K w the step writes at s's tail (none here)."""
+        return np.zeros((0, self.qp.nw))
+
     @property
     def u_prev(self) -> np.ndarray:
         """Last applied input (nu,), a copy."""
@@ -217,8 +234,8 @@ class _Base:
 
     # ------------------------------------------------------------------ inputs
     def _load(self, y_meas, r_preview, v_preview, x_meas) -> None:
-        """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], u(k-1),
-        r, v).
+        """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], r, v;
+        u(k-1) is already in w, written by the previous step or reset).
 
         Raises ValueError naming the array for a wrong shape, a non-finite entry or an
         array the model has no use for; the estimator's prior is not changed then. The
@@ -227,16 +244,9 @@ class _Base:
         """
         y = y_meas
         if type(y) is not np.ndarray or y.dtype is not _F8 or y.shape != self._y_shape:
-            y = _as_float(y_meas, "y_meas")
-            if y.shape != self._y_shape:
-                raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
-                                 f"got {y.shape}")
+            y = self._checked_measurement(y_meas)
         if x_meas is not None:
-            if np.shape(x_meas) != self._x_shape:
-                raise ValueError(f"x_meas: expected shape {self._x_shape} (states {self.model.state_names}), "
-                                 f"got {np.shape(x_meas)}")
-            if self._full_state:
-                x_meas = _as_float(x_meas, "x_meas")
+            x_meas = self._checked_state(x_meas)
         r = r_preview
         if type(r) is np.ndarray and r.shape == self._r_shape and r.dtype is _F8:
             self._wr[:] = r                            # r(k), held by the QP (the toolbox)
@@ -244,16 +254,31 @@ class _Base:
             self._load_reference(r_preview)
         if v_preview is not None or self.nv:
             self._load_disturbance(v_preview)
-        w = self._w
         self.estimator.correct(y, x_meas, self._ew)   # [e; xa[k|k]] into s
-        w[self._w_u] = self._u_prev
         # One finiteness test for everything e and w are made of (y, x_meas, r, v): a NaN or
         # inf anywhere makes the sum non-finite. The estimator's prior has not moved yet.
-        if not math.isfinite(_dot(self._ones, self._ewz)):
-            for name, a in (("y_meas", y), ("x_meas", x_meas), ("r_preview", self._wr), ("v_preview", self._wv)):
-                if a is not None and not np.isfinite(a).all():
-                    raise ValueError(f"{name}: must be finite, got {np.asarray(a).tolist()}")
-            raise ValueError("y_meas: the estimate is not finite")  # pragma: no cover
+        if not math.isfinite(sum(self._ewz.tolist())):
+            self._raise_not_finite(y, x_meas)
+
+    def _checked_measurement(self, y_meas) -> np.ndarray:
+        y = _as_float(y_meas, "y_meas")
+        if y.shape != self._y_shape:
+            raise ValueError(f"y_meas: expected shape {self._y_shape} (outputs {self.model.output_names}), "
+                             f"got {y.shape}")
+        return y
+
+    def _checked_state(self, x_meas) -> np.ndarray:
+        if np.shape(x_meas) != self._x_shape:
+            raise ValueError(f"x_meas: expected shape {self._x_shape} (states {self.model.state_names}), "
+                             f"got {np.shape(x_meas)}")
+        return _as_float(x_meas, "x_meas") if self._full_state else x_meas
+
+    def _raise_not_finite(self, y: np.ndarray, x_meas: np.ndarray | None) -> None:
+        """The ValueError naming the first run-time array with a NaN or inf."""
+        for name, a in (("y_meas", y), ("x_meas", x_meas), ("r_preview", self._wr), ("v_preview", self._wv)):
+            if a is not None and not np.isfinite(a).all():
+                raise ValueError(f"{name}: must be finite, got {np.asarray(a).tolist()}")
+        raise ValueError("y_meas: the estimate is not finite")  # pragma: no cover
 
     def _load_reference(self, r_preview) -> None:
         ny, p = self.ny, self.p
@@ -295,9 +320,14 @@ class _Base:
         and return the record (its plan is computed when first read)."""
         self._apply()
         if self._prior is not None:                    # xa[k+1|k] = Tx [w; z]
-            _dot(self._Tx, self._wz, out=self._prior)
+            self._time_update(self._wz, self._prior)
         rec = _new(_PlannedStep)
         _set(rec, "_r", self._rec.copy())
+        if self._i_wu >= 0:                            # u(k) becomes the next step's u(k-1)
+            s = self._s
+            s[self._i_wu] = s[self._o_u]
+        else:
+            self._wu[:] = self._u_prev
         _set(rec, "_l", self._layout)
         _set(rec, "_plan", None)
         _set(rec, "_m", (eps, status, iters, t_solve,
@@ -307,7 +337,11 @@ class _Base:
 
     def _apply(self) -> None:
         """u(k) = u(k-1) + du(k) into s's u slot (MPC clips du(k) to the hard bounds first)."""
-        np.add(self._w[self._w_u], self._z[:self.nu], out=self._u_prev)
+        s = self._s
+        if self._i_wu >= 0:                            # nu = 1: one float addition
+            s[self._o_u] = s[self._i_wu] + s[self._o_z]
+        else:
+            np.add(self._wu, self._z[:self.nu], self._u_prev)
 
 
 class _RecordLayout:
@@ -396,6 +430,22 @@ def _as_float(a, name: str) -> np.ndarray:
         raise ValueError(f"{name}: expected an array of numbers, got {a!r}") from None
 
 
+def _certificate_rows(qp: CondensedQP, Nm: np.ndarray) -> np.ndarray:
+    """(rows, nw) map from w to the violations [A z0 - u; l - A z0] of the rows with a bound
+    (none-bounds and the slack row eps >= 0 left out) by z0 = [dU0; 0], dU0 = Nm g_m(w) =
+    -Hm^-1 g_m(w): the unconstrained minimiser satisfies every row iff all are <= 0. The map
+    is the product of the step's own maps (K's g, l and u rows, A), so its values equal the
+    step's A z0 - u up to rounding (~1e-16 of the rows' size)."""
+    nm, nc = qp.n_moves, qp.nc
+    Ku, Kl = qp.K[qp.u_rows], qp.K[qp.l_rows]
+    Az0 = qp.A[:, :nm] @ (Nm @ qp.K[qp.g_rows][:nm])          # (nc, nw): w -> A z0
+    hi = np.isfinite(qp.u0)
+    lo = np.isfinite(qp.l0)
+    if qp.has_slack:
+        lo[nc - 1] = False                                     # eps = 0 meets eps >= 0
+    return np.vstack([Az0[hi] - Ku[hi], Kl[lo] - Az0[lo]])
+
+
 class MPC(_Base):
     """Constrained linear MPC (paper eq. 6-9), one QP per sample.
 
@@ -422,25 +472,26 @@ class MPC(_Base):
         self.backend = name
         super().__init__(model, config)
         qp = self.qp
-        nglu = qp.nz + 2 * qp.nc
-        self._K = np.ascontiguousarray(qp.K[:nglu])                 # K w = [g; l; u]
-        self._glu = np.zeros(nglu)
-        self._g, self._l, self._u = self._glu[qp.g_rows], self._glu[qp.l_rows], self._glu[qp.u_rows]
-        # The unconstrained certificate (step 4, module docstring): with eps = 0 the moves'
-        # unconstrained minimiser dU0 = -Hm^-1 g_m; if it satisfies every row (the KKT
-        # check's primal map, mpc.kkt) it is the QP's optimum. Not for the "dense"
-        # reference, which always solves.
         nm = qp.n_moves
-        Kg = qp.K[qp.g_rows]
-        self._certify = (name != "dense" and qp.has_slack and nm > 0 and not np.any(qp.H[:nm, nm:])
-                         and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
-        # (Certified only if the slack is decoupled from the moves and its linear cost is a
-        # constant >= 0: then eps = 0 minimises it too, with the dual -g_eps on eps >= 0;
-        # complementarity holds with zero duals elsewhere, and the stationarity residual
-        # Hm dU0 + g_m, zero up to rounding, is computed and reported as the KKT residual.)
-        self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
-        self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        nglu = qp.nz + 2 * qp.nc
+        k = self._k                                    # K w = [g; l; u; c] (_parameter_map)
+        self._g, self._l, self._u = k[qp.g_rows], k[qp.l_rows], k[qp.u_rows]
+        self._c = k[nglu:]
+        # max(c) as c[argmax(c)]: ufunc.reduce costs several times argmax here; a NaN is the max
+        self._c_argmax, self._c_item = self._c.argmax, self._c.item
         self._gm = self._g[:nm]
+        # The certificate's stationarity residual Hm dU0 + g_m, one mat-vec on the slice
+        # [dU0; eps; u; g_m] of s.
+        o_z, o_g = self._o_z, self._o_u + self.nu
+        Mst = np.zeros((nm, o_g + nm - o_z))
+        Mst[:, :nm] = self._Hm
+        Mst[:, o_g - o_z:] = np.eye(nm)
+        self._Mst = Mst
+        self._zg = self._s[o_z:o_g + nm]
+        # The step's mat-vecs as bound ndarray.dot(x, out) (half np.dot's call cost, same bits).
+        self._qp_vectors = self._K.dot
+        self._unconstrained_moves = self._Nm.dot
+        self._stationarity = self._Mst.dot
         self._r0 = np.zeros(nm)
         self._nm = nm
         self._s_eps = qp.slack_scale
@@ -448,6 +499,7 @@ class MPC(_Base):
         self._kkt = KKTCheck(qp.H, qp.A, qp.K[qp.g_rows], qp.K[qp.l_rows], qp.K[qp.u_rows],
                              gap=self.ny, tail=self.nu)
         self._slack_row = qp.nc - 1 if qp.has_slack else -1        # the eps >= 0 row
+        self._s_kkt = self._s[:self._o_u + self.nu]   # [y; e; w; z; u], what the check reads
         self._zm = self._z[:nm]
         # A representative linear term for OSQP's cost scaling: a unit reference error on
         # every output from rest.
@@ -467,6 +519,26 @@ class MPC(_Base):
         self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
 
+    def _parameter_map(self) -> np.ndarray:
+        """K with K w = [g; l; u; c]: the QP's vectors (mpc.qp) and c, the rows' violations by
+        the unconstrained certificate's z0 = [dU0; 0] (step 4a, module docstring).
+
+        Certified only if the slack is decoupled from the moves and its linear cost is a
+        constant >= 0: then eps = 0 minimises it too, with the dual -g_eps on eps >= 0;
+        complementarity holds with zero duals elsewhere, and the stationarity residual
+        Hm dU0 + g_m, zero up to rounding, is computed and reported as the KKT residual.
+        Not for the "dense" reference, which always solves.
+        """
+        qp = self.qp
+        nm = qp.n_moves
+        Kg = qp.K[qp.g_rows]
+        self._certify = bool(self.backend != "dense" and qp.has_slack and nm > 0 and not np.any(qp.H[:nm, nm:])
+                             and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
+        self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
+        self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        Kc = _certificate_rows(qp, self._Nm) if self._certify else np.zeros((0, qp.nw))
+        return np.ascontiguousarray(np.vstack([qp.K[:qp.nz + 2 * qp.nc], Kc]))
+
     def _reset_solver(self) -> None:
         # Fresh solver state: a run after reset() is bit-identical to a run on a new controller.
         if hasattr(self, "_primary"):             # not yet built during _Base.__init__
@@ -481,7 +553,7 @@ class MPC(_Base):
         """One sample; see the class docstring. The returned arrays are not shared."""
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
-        _dot(self._K, self._w, out=self._glu)           # [g; l; u] = K w
+        self._qp_vectors(self._w, self._k)              # [g; l; u; c] = K w
         self._stepped = True
         status, iters, t_solve, kkt, n_active = self._solve(self._g, self._l, self._u)
         if status is not _ST_SOLVED and not status.ok:  # infeasible: hold u(k-1)
@@ -497,7 +569,7 @@ class MPC(_Base):
         active constraint rows (the eps >= 0 row not counted)."""
         self._y[:] = sol.y
         self._z[:] = sol.x
-        kkt, active = self._kkt.residual(self._s, g)
+        kkt, active = self._kkt.residual(self._s_kkt, g)
         n_active = active.size
         if n_active and active[-1] == self._slack_row:
             n_active -= 1
@@ -507,31 +579,39 @@ class MPC(_Base):
                ) -> tuple[QPStatus, int, float, float, int]:
         """(status, iterations, solver time, KKT residual, active rows) of the answer now in
         s (see the module docstring, step 4); a status that is not ok means hold."""
-        if self._certify:
-            _dot(self._Nm, self._gm, out=self._zm)     # z = [dU0; 0]
-            self._z[-1] = 0.0
-            if self._kkt.primal(self._s) <= 0.0:       # dU0 feasible: the exact optimum
-                r = self._r0                           # stationarity Hm dU0 + g_m, computed
-                _dot(self._Hm, self._zm, out=r)
-                r += self._gm
-                self._code = self._polish = 0
-                return _ST_SOLVED, 0, 0.0, math.sqrt(_dot(r, r)) / (1.0 + math.sqrt(_dot(g, g))), 0
+        if self._certify and (not self._c.size or self._c_item(self._c_argmax()) <= 0.0):
+            return self._certified(g)
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
-        iters, t_solve = sol.iterations, sol.solve_time_s
         if sol.outcome is _SOLVED:
             kkt, n_active = self._verify(sol, g)
             if kkt <= self._primary.kkt_tol:
-                return _ST_SOLVED, iters, t_solve, kkt, n_active
-        elif sol.outcome is Outcome.INFEASIBLE and self._primary_exact:
-            return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
+                return _ST_SOLVED, sol.iterations, sol.solve_time_s, kkt, n_active
+        elif sol.outcome is _INFEASIBLE and self._primary_exact:
+            return QPStatus.INFEASIBLE, sol.iterations, sol.solve_time_s, math.nan, 0
+        return self._fall_back(g, l, u, sol.iterations, sol.solve_time_s)
+
+    def _certified(self, g: np.ndarray) -> tuple[QPStatus, int, float, float, int]:
+        """Step 4a: z = [dU0; 0] into s, SOLVED with no solver call; the reported residual is
+        the stationarity residual |Hm dU0 + g_m| / (1 + |g|) (the rows hold, see c)."""
+        self._unconstrained_moves(self._gm, self._zm)  # z = [dU0; 0], dU0 = Nm g_m
+        self._z[-1] = 0.0
+        r = self._r0
+        self._stationarity(self._zg, r)                # Hm dU0 + g_m, computed
+        self._code = self._polish = 0
+        return _ST_SOLVED, 0, 0.0, _hypot(*r.tolist()) / (1.0 + _hypot(*g.tolist())), 0
+
+    def _fall_back(self, g: np.ndarray, l: np.ndarray, u: np.ndarray, iters: int, t_solve: float
+                   ) -> tuple[QPStatus, int, float, float, int]:
+        """Step 4b: the exact solvers on the QP the primary fell short on (its iterations and
+        time included)."""
         for fb in self._fallbacks:
             s2 = fb.solve(g, l, u)
             iters += s2.iterations
             t_solve += s2.solve_time_s
-            if s2.outcome is Outcome.INFEASIBLE:
+            if s2.outcome is _INFEASIBLE:
                 return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
-            if s2.outcome is Outcome.SOLVED:
+            if s2.outcome is _SOLVED:
                 kkt, n_active = self._verify(s2, g)
                 if kkt <= KKT_TOL:
                     if hasattr(self._primary, "warm_start"):
@@ -551,7 +631,7 @@ class MPC(_Base):
             c = min(max(up + min(max(d, dmin), dmax), umin), umax) - up
             if c != d:                                 # a rounding sliver
                 z[0] = c
-            self._s[-1] = up + c
+            self._s[self._o_u] = up + c
             return
         dlo, dhi, ulo, uhi = self._hard0
         upv = self._w[self._w_u]
@@ -586,6 +666,7 @@ class AnalyticMPC(_Base):
         gain.setflags(write=False)
         self.gain = gain                                             # (nu, nw): eq. 10
         self._K = np.ascontiguousarray(Kmoves)
+        self._moves = self._K.dot                  # dU = Kmoves w (bound ndarray.dot)
         self._zm = self._z[:nm]
 
     @property
@@ -613,5 +694,5 @@ class AnalyticMPC(_Base):
              x_meas: np.ndarray | None = None) -> ControlStep:
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
-        _dot(self._K, self._w, out=self._zm)
+        self._moves(self._w, self._zm)
         return self._finish(0.0, QPStatus.UNCONSTRAINED, 0, 0.0, 0, t0)
