@@ -1,9 +1,9 @@
 """Flying runs: one run in a worker, and the executors that spread runs over workers.
 
-:func:`execute_run` flies one :class:`~auvsim.study.plan.RunSpec` and returns its
+:func:`execute_run` flies one :class:`~auvsim.study.plan.PlannedRun` and returns its
 :class:`~auvsim.study.store.RunRecord` (it never raises for a bad run). Executors share one
 interface, :class:`Executor`: ``run(specs)`` yields records as runs finish, in any order,
-exactly one record per spec unless interrupted; ``close()`` stops what is in flight.
+exactly one record per planned run unless interrupted; ``close()`` stops what is in flight.
 
 * :class:`SerialExecutor` - in this process.
 * :class:`PoolExecutor` - a local process pool (``forkserver``, the study modules
@@ -13,7 +13,7 @@ exactly one record per spec unless interrupted; ``close()`` stops what is in fli
   Workers ignore SIGINT (the driver stops them), die with their parent
   (``PR_SET_PDEATHSIG``) and watch the driver's pid, so none outlives a killed driver.
 * :class:`DaskExecutor` - a Dask cluster (an address or a ``distributed.Client``). Every
-  task carries what it needs (the run specs and the small :class:`RunContext`, pickled
+  task carries what it needs (the planned runs and the small :class:`RunContext`, pickled
   with the task): nothing scattered that a dying worker could take with it. Tasks in flight
   are twice the threads connected *now* (re-read as runs finish and every second, at least
   ``min_in_flight``), so workers that join or leave and adaptive clusters that start
@@ -54,7 +54,7 @@ from datetime import datetime, timezone
 from typing import Any, Protocol
 
 from auvsim.results.run_folder import jsonable
-from auvsim.study.plan import RunSpec
+from auvsim.study.plan import PlannedRun
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.version import ResultsVersion, VersionMismatch, check_worker_version
 from auvsim.sim.factories import build_controller, build_plant, physical_bounds
@@ -155,7 +155,7 @@ def _version_dict(ctx: RunContext) -> dict[str, Any]:
     return ctx.version.to_dict() if ctx.version is not None else {}
 
 
-def execute_run(spec: RunSpec, ctx: RunContext, attempts: int = 1) -> RunRecord:
+def execute_run(spec: PlannedRun, ctx: RunContext, attempts: int = 1) -> RunRecord:
     """Fly one run and return its record (never raises for a bad run)."""
     from auvsim.sim.closed_loop import run_closed_loop
 
@@ -207,14 +207,14 @@ def execute_run(spec: RunSpec, ctx: RunContext, attempts: int = 1) -> RunRecord:
                      finished_utc=_now(), attempts=attempts, version=_version_dict(ctx))
 
 
-def failed_record(spec: RunSpec, ctx: RunContext, reason: str, attempts: int) -> RunRecord:
+def failed_record(spec: PlannedRun, ctx: RunContext, reason: str, attempts: int) -> RunRecord:
     """The record of a run that could not be flown at all (its worker died)."""
     return RunRecord(id=spec.id, plant=spec.plant, controller=spec.controller, overrides=jsonable(spec.overrides_dict),
                      seed=spec.seed, tags=spec.tags, status=RunStatus.FAILED, error=reason, finished_utc=_now(),
                      attempts=attempts, version=_version_dict(ctx))
 
 
-def run_batch(specs: Sequence[RunSpec], ctx: RunContext, attempts: int = 1) -> list[RunRecord]:
+def run_batch(specs: Sequence[PlannedRun], ctx: RunContext, attempts: int = 1) -> list[RunRecord]:
     """Fly a batch of runs in this worker (after checking its version when ``ctx`` has one)."""
     if ctx.version is not None:
         check_worker_version(ctx.version)
@@ -223,21 +223,21 @@ def run_batch(specs: Sequence[RunSpec], ctx: RunContext, attempts: int = 1) -> l
 
 # --------------------------------------------------------------------------- executors
 class Executor(Protocol):
-    """Flies runs somewhere: ``run`` yields one record per spec as runs finish."""
+    """Flies runs somewhere: ``run`` yields one record per planned run as runs finish."""
 
-    def run(self, specs: Sequence[RunSpec], ctx: RunContext) -> Iterator[RunRecord]: ...
+    def run(self, specs: Sequence[PlannedRun], ctx: RunContext) -> Iterator[RunRecord]: ...
 
     def close(self) -> None: ...
 
 
-def _batches(specs: Sequence[RunSpec], batch: int) -> list[list[RunSpec]]:
+def _batches(specs: Sequence[PlannedRun], batch: int) -> list[list[PlannedRun]]:
     return [list(specs[i:i + batch]) for i in range(0, len(specs), batch)]
 
 
 class SerialExecutor:
     """Runs in this process, in plan order."""
 
-    def run(self, specs: Sequence[RunSpec], ctx: RunContext) -> Iterator[RunRecord]:
+    def run(self, specs: Sequence[PlannedRun], ctx: RunContext) -> Iterator[RunRecord]:
         for s in specs:
             yield execute_run(s, ctx)
 
@@ -302,19 +302,19 @@ class PoolExecutor:
                                          initargs=(os.getpid(),))
         return self._pool
 
-    def run(self, specs: Sequence[RunSpec], ctx: RunContext) -> Iterator[RunRecord]:
+    def run(self, specs: Sequence[PlannedRun], ctx: RunContext) -> Iterator[RunRecord]:
 
         queue = _batches(specs, self.batch)
         queue.reverse()  # pop() from the end keeps plan order
-        suspects: list[RunSpec] = []
+        suspects: list[PlannedRun] = []
         while queue or suspects:
             isolate = not queue  # only suspects left: one at a time, so a crash names its run
             ex = self._new_pool(1 if isolate else min(self.workers, len(queue)))
-            pending: dict[Any, list[RunSpec]] = {}
+            pending: dict[Any, list[PlannedRun]] = {}
             broken = False
             try:
                 # Bound as defaults: the closure belongs to this pass of the loop (B023).
-                def submit_next(isolate: bool = isolate, pending: dict[Any, list[RunSpec]] = pending,
+                def submit_next(isolate: bool = isolate, pending: dict[Any, list[PlannedRun]] = pending,
                                 ex: Any = ex) -> None:
                     if isolate:
                         if suspects:
@@ -397,7 +397,7 @@ class DaskExecutor:
                                       f"{connect_timeout_s:g} s ({type(exc).__name__}: {exc})") from None
         else:
             self.client = scheduler
-        self._futures: dict[Any, tuple[list[RunSpec], int]] = {}
+        self._futures: dict[Any, tuple[list[PlannedRun], int]] = {}
         self._threads_at = 0.0
         self._threads = 0
         #: the most tasks this executor had in flight at once (follows the workers connected)
@@ -413,11 +413,11 @@ class DaskExecutor:
             self._threads_at = time.monotonic()
         return self._threads
 
-    def run(self, specs: Sequence[RunSpec], ctx: RunContext) -> Iterator[RunRecord]:
+    def run(self, specs: Sequence[PlannedRun], ctx: RunContext) -> Iterator[RunRecord]:
         from distributed import wait
         from distributed.scheduler import KilledWorker
 
-        queue: deque[tuple[list[RunSpec], int]] = deque((b, 1) for b in _batches(specs, self.batch))
+        queue: deque[tuple[list[PlannedRun], int]] = deque((b, 1) for b in _batches(specs, self.batch))
         futs = self._futures
         try:
             while queue or futs:
@@ -488,7 +488,7 @@ def make_executor(workers: int | None, scheduler: Any, batch: int, n_todo: int,
     return PoolExecutor(min(n, n_todo), batch)
 
 
-def iter_records(executor: Executor, specs: Iterable[RunSpec],
+def iter_records(executor: Executor, specs: Iterable[PlannedRun],
                  ctx: RunContext) -> Generator[RunRecord, None, None]:
     """``executor.run`` that always closes the executor (also on interrupt)."""
     try:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.study.plan import METRIC_UNITS, RunSpec, Study
+from auvsim.study.plan import METRIC_UNITS, PlannedRun, Study
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.tables import scalar_metrics, write_csv
 from auvsim.results.run_folder import config_text
@@ -153,7 +153,7 @@ def write_heatmaps(study: Study, records: Sequence[RunRecord], out: Path) -> lis
     return paths
 
 
-def choose_recorded(study: Study, specs: Sequence[RunSpec], records: Mapping[str, RunRecord]) -> list[int]:
+def choose_recorded(study: Study, specs: Sequence[PlannedRun], records: Mapping[str, RunRecord]) -> list[int]:
     """Indices (into ``specs``) of the runs to re-fly into the recording (see module docstring)."""
     cap = study.output.record_runs
     if cap <= 0:
@@ -187,7 +187,7 @@ def choose_recorded(study: Study, specs: Sequence[RunSpec], records: Mapping[str
     return sorted(picked)
 
 
-def write_recording(study: Study, specs: Sequence[RunSpec], records: Mapping[str, RunRecord],
+def write_recording(study: Study, specs: Sequence[PlannedRun], records: Mapping[str, RunRecord],
                     out: Path) -> Path | None:
     """Re-fly the chosen runs and overlay them in ``recording.rrd``; index in recording_index.csv."""
     from auvsim.sim.closed_loop import run_closed_loop

@@ -1,6 +1,6 @@
 """Planning a study: a TOML file that names a base scenario and what to vary, validated whole at load.
 
-A study expands into a deterministic list of :class:`RunSpec` (plant, controller, dotted
+A study expands into a deterministic list of :class:`PlannedRun` (plant, controller, dotted
 scenario overrides, noise seed), each with a stable id, which :mod:`auvsim.study.execute`
 flies. Everything that can be known before the first run is checked by :func:`load_study`
 (see "Validation" below); a run can then fail only for reasons found by flying it (a trim
@@ -270,7 +270,7 @@ class OutputSpec:
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class PlannedRun:
     """One closed-loop run of a study.
 
     Attributes:
@@ -350,7 +350,7 @@ class Study:
                     kinds.append(k)
         return tuple(kinds)
 
-    def expand(self, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[RunSpec]:
+    def expand(self, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[PlannedRun]:
         """The study's runs in a deterministic order (see :func:`expand_study`)."""
         return expand_study(self, max_runs=max_runs)
 
@@ -950,7 +950,7 @@ def plan_size(study: Study) -> int:
     return n
 
 
-def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[RunSpec]:
+def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[PlannedRun]:
     """Every run of ``study`` in a deterministic order, duplicates merged (tags joined).
 
     Order: grid points (row-major over the grid keys as written), Monte Carlo draws,
@@ -973,7 +973,7 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
             hit = det_memo[key] = not random_elements(study.base.with_values(dict(rel)) if rel else study.base)
         return hit
 
-    specs: dict[str, RunSpec] = {}
+    specs: dict[str, PlannedRun] = {}
     digest_json = json.dumps(study.base_digest)
     sha256 = hashlib.sha256
 
@@ -992,9 +992,9 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
                     rid = sha256(f"{head}{int(seed)}}}".encode()).hexdigest()[:16]
                     old = specs.get(rid)
                     if old is None:
-                        specs[rid] = RunSpec(rid, plant, ctrl, canon, seed, (t,))
+                        specs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, (t,))
                     elif t not in old.tags:
-                        specs[rid] = RunSpec(rid, plant, ctrl, canon, seed, old.tags + (t,))
+                        specs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, old.tags + (t,))
 
     def canonical(overrides: Mapping[str, Any], key: str) -> tuple[Override, ...]:
         return _apply(study.base, overrides, study.source, key)[1]

@@ -40,7 +40,7 @@ from typing import Any
 
 from auvsim.results.run_folder import drop_none, jsonable
 from auvsim.study.execute import RunContext, iter_records, make_executor
-from auvsim.study.plan import DEFAULT_MAX_RUNS, RunSpec, Study
+from auvsim.study.plan import DEFAULT_MAX_RUNS, PlannedRun, Study
 from auvsim.study.store import ResultStore, RunRecord, RunStatus
 from auvsim.study.tables import (ATTRIBUTION_COLUMNS, attribution_markdown, attribution_rows, comparison_rows,
                                  ladder_markdown, ladder_rows, monte_carlo_rows, paired_rows, run_rows, sobol_rows,
@@ -86,7 +86,7 @@ def sigterm_as_interrupt() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def plan_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+def plan_rows(specs: Sequence[PlannedRun]) -> list[dict[str, Any]]:
     """Rows of plan.csv: the expanded study."""
     return [{"index": i, "id": s.id, "plant": s.plant, "controller": s.controller, "seed": s.seed,
              "tags": ";".join(s.tags), "overrides": json.dumps(jsonable(s.overrides_dict), sort_keys=True)}
@@ -154,7 +154,7 @@ def run_sweep(
     new_generation: bool = False,
     max_plan: int | None = DEFAULT_MAX_RUNS,
     crash_ids: frozenset[str] = frozenset(),
-    specs: Sequence[RunSpec] | None = None,
+    specs: Sequence[PlannedRun] | None = None,
     connect_timeout_s: float = 10.0,
     executor: Any = None,
 ) -> SweepReport:
@@ -257,7 +257,7 @@ def run_sweep(
         lock.close()
 
 
-def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: list[str] | None) -> None:
+def _write_provenance(study: Study, out: Path, specs: Sequence[PlannedRun], argv: list[str] | None) -> None:
 
     config = _sweep_config(study, len(specs))
     seed = study.monte_carlo.seed if study.monte_carlo is not None else study.seeds[0]
@@ -272,7 +272,7 @@ def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: l
     write_csv(out / "plan.csv", plan_rows(specs))
 
 
-def load_records(out_dir: Path | str, specs: Sequence[RunSpec] | None = None, writable: bool = False,
+def load_records(out_dir: Path | str, specs: Sequence[PlannedRun] | None = None, writable: bool = False,
                  generation: str | None = None) -> list[RunRecord]:
     """The records of a sweep folder's generation (default: current), in plan order when
     ``specs`` is given (others dropped; each carries the plan's tags)."""
@@ -288,7 +288,7 @@ def load_records(out_dir: Path | str, specs: Sequence[RunSpec] | None = None, wr
     return out
 
 
-def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[RunSpec] | None = None,
+def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[PlannedRun] | None = None,
                   recording: bool = True, generation: str | None = None) -> dict[str, Any]:
     """Write every table and figure from the stored records (works on a partial sweep, an
     empty one, or one with damaged lines: they are skipped with a warning)."""
@@ -327,14 +327,14 @@ def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[RunSpec] | 
     return written
 
 
-def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> tuple[float, dict[str, float]]:
+def estimate_wall_time(study: Study, specs: Sequence[PlannedRun], workers: int) -> tuple[float, dict[str, float]]:
     """(estimated wall time of ``specs`` on ``workers`` cores, s; seconds per simulated
     second of each plant/controller pair): the first planned run of each pair is flown here
     once to time it (its build included, as in a fresh worker)."""
 
     ctx = RunContext(base=study.base, trace_dt_s=0.0, cache=False)
     rate: dict[str, float] = {}
-    firsts: dict[str, RunSpec] = {}
+    firsts: dict[str, PlannedRun] = {}
     for s in specs:
         firsts.setdefault(f"{s.plant}/{s.controller}", s)
     for pair, s in firsts.items():
@@ -349,7 +349,7 @@ def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> 
     return total / max(1, workers), rate
 
 
-def dry_run_text(study: Study, specs: Sequence[RunSpec], out: Path, workers: int | None, scheduler: Any) -> str:
+def dry_run_text(study: Study, specs: Sequence[PlannedRun], out: Path, workers: int | None, scheduler: Any) -> str:
     """What ``--dry-run`` prints: the plan's size by section and kind, what the folder holds
     already, and the estimated wall time. Creates nothing."""
 
