@@ -462,25 +462,8 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     """Build and validate a :class:`Study` from TOML-shaped data (see module docstring)."""
     _check_keys(data, ("name", "description", "base_scenario", "plants", "controllers", "seeds", "overrides",
                        "grid", "monte_carlo", "attribution", "ladder", "output"), source, "")
-    if "name" not in data:
-        raise _err(source, "name", "expected a name, got none (the key is required)")
-    name = data["name"]
-    if not isinstance(name, str) or not _NAME_RE.match(name):
-        raise _err(source, "name", f"expected a string of letters, digits, '_' or '-', got {name!r}")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _err(source, "description", f"expected a string, got {description!r}")
-    if "base_scenario" not in data:
-        raise _err(source, "base_scenario",
-                   "expected the scenario file every run starts from, got none (the key is required)")
-    if not isinstance(data["base_scenario"], str):
-        raise _err(source, "base_scenario", f"expected a path string, got {data['base_scenario']!r}")
-    base_dir = base_dir or Path.cwd()
-    base_path = (base_dir / data["base_scenario"]).resolve()
-    try:
-        base0 = scenario_from_mapping(read_study_toml(base_path, "base scenario"), source=str(base_path))
-    except (StudyError, ScenarioError) as exc:
-        raise _err(source, "base_scenario", str(exc)) from None
+    name, description = _name_and_description(data, source)
+    base_path, base0 = _base_scenario(data, source, base_dir)
 
     plants = _kinds(data.get("plants", ["paper"]), PLANT_KINDS, source, "plants")
     controllers = _kinds(data.get("controllers", ["mpc"]), CONTROLLER_KINDS, source, "controllers")
@@ -491,27 +474,7 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     base, fixed_canon = _apply(base0, fixed, source, "overrides")
     digest = _base_digest(base)
 
-    grid: list[tuple[str, tuple[Any, ...]]] = []
-    if "grid" in data:
-        gtab = _flatten_dotted(_table(data["grid"], source, "grid"), source, "grid")
-        if not gtab:
-            raise _err(source, "grid", "expected at least one dotted key with its values, got an empty table")
-        for k, values in gtab.items():
-            gk = f"grid.{k}"
-            if not isinstance(values, list) or not values:
-                raise _err(source, gk, f"expected a non-empty array of values, got {values!r}")
-            if k in _KIND_KEYS:
-                kinds = _kinds(values, PLANT_KINDS if k == "plant.kind" else CONTROLLER_KINDS, source, gk)
-                grid.append((k, kinds))
-                continue
-            canon_vals = []
-            for i, v in enumerate(values):
-                _, canon = _apply(base, {k: v}, source, f"{gk}[{i}]")
-                canon_vals.append(canon[0][1])
-            if len({json.dumps(v, sort_keys=True) for v in canon_vals}) != len(canon_vals):
-                raise _err(source, gk, f"expected each value once, got {values!r}")
-            grid.append((k, tuple(canon_vals)))
-
+    grid = _grid(data["grid"], base, source) if "grid" in data else []
     mc = _monte_carlo(data["monte_carlo"], base, source) if "monte_carlo" in data else None
     attribution = _attribution(data["attribution"], base, plants, source) if "attribution" in data else None
     ladder = _ladder(data["ladder"], base, source) if "ladder" in data else None
@@ -525,6 +488,57 @@ def study_from_mapping(data: Mapping[str, Any], source: str = "<mapping>", base_
     )
     files = check_plan(study)
     return Study(**{**{f: getattr(study, f) for f in study.__dataclass_fields__}, "controller_files": files})
+
+
+def _name_and_description(data: Mapping[str, Any], source: str) -> tuple[str, str]:
+    """The study's ``name`` (required; letters, digits, '_', '-') and ``description``."""
+    if "name" not in data:
+        raise _err(source, "name", "expected a name, got none (the key is required)")
+    name = data["name"]
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        raise _err(source, "name", f"expected a string of letters, digits, '_' or '-', got {name!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _err(source, "description", f"expected a string, got {description!r}")
+    return name, description
+
+
+def _base_scenario(data: Mapping[str, Any], source: str, base_dir: Path | None) -> tuple[Path, Scenario]:
+    """The ``base_scenario`` file (required; relative to ``base_dir``, None: the working
+    directory), resolved, and its scenario."""
+    if "base_scenario" not in data:
+        raise _err(source, "base_scenario",
+                   "expected the scenario file every run starts from, got none (the key is required)")
+    if not isinstance(data["base_scenario"], str):
+        raise _err(source, "base_scenario", f"expected a path string, got {data['base_scenario']!r}")
+    base_path = ((base_dir or Path.cwd()) / data["base_scenario"]).resolve()
+    try:
+        base0 = scenario_from_mapping(read_study_toml(base_path, "base scenario"), source=str(base_path))
+    except (StudyError, ScenarioError) as exc:
+        raise _err(source, "base_scenario", str(exc)) from None
+    return base_path, base0
+
+
+def _grid(value: Any, base: Scenario, source: str) -> list[tuple[str, tuple[Any, ...]]]:
+    """The ``grid`` table: each dotted key with its values (kinds checked, values canonical)."""
+    gtab = _flatten_dotted(_table(value, source, "grid"), source, "grid")
+    if not gtab:
+        raise _err(source, "grid", "expected at least one dotted key with its values, got an empty table")
+    return [(k, _grid_values(k, values, base, source)) for k, values in gtab.items()]
+
+
+def _grid_values(k: str, values: Any, base: Scenario, source: str) -> tuple[Any, ...]:
+    """The values of grid key ``k``: kinds for plant.kind / controller.kind, else each value
+    validated on ``base`` and made canonical (each once)."""
+    gk = f"grid.{k}"
+    if not isinstance(values, list) or not values:
+        raise _err(source, gk, f"expected a non-empty array of values, got {values!r}")
+    if k in _KIND_KEYS:
+        return _kinds(values, PLANT_KINDS if k == "plant.kind" else CONTROLLER_KINDS, source, gk)
+    canon_vals = [_apply(base, {k: v}, source, f"{gk}[{i}]")[1][0][1] for i, v in enumerate(values)]
+    if len({json.dumps(v, sort_keys=True) for v in canon_vals}) != len(canon_vals):
+        raise _err(source, gk, f"expected each value once, got {values!r}")
+    return tuple(canon_vals)
 
 
 def _no_kind_keys(overrides: Mapping[str, Any], source: str, key: str) -> None:
@@ -556,70 +570,95 @@ def _monte_carlo(value: Any, base: Scenario, source: str) -> MonteCarloSpec:
     samples = _integer(tab.get("samples", 0), source, "monte_carlo.samples", 1, 1_000_000)
     seed = _integer(tab.get("seed", 0), source, "monte_carlo.seed", 0, 2**32 - 1)
     repeats = _integer(tab.get("repeats", 1), source, "monte_carlo.repeats", 1, 10_000)
-    method = tab.get("method", "random")
+    method = _sampling_method(tab.get("method", "random"), samples, source)
+    params_tab = _table(tab.get("parameters", {}), source, "monte_carlo.parameters")
+    if not params_tab:
+        raise _err(source, "monte_carlo.parameters", "expected at least one parameter table, got an empty table")
+    params = tuple(_mc_parameter(k, spec, base, source) for k, spec in params_tab.items())
+    return MonteCarloSpec(samples=samples, seed=seed, parameters=params, method=method, repeats=repeats)
+
+
+def _sampling_method(method: Any, samples: int, source: str) -> Any:
+    """``monte_carlo.method``, one of :data:`SAMPLING_METHODS`; the Sobol-based ones need 2^m samples."""
     if method not in SAMPLING_METHODS:
         raise _err(source, "monte_carlo.method", f"expected one of {', '.join(SAMPLING_METHODS)}, got {method!r}")
     if method in ("sobol", "saltelli") and samples & (samples - 1):
         raise _err(source, "monte_carlo.samples", f"expected a power of 2 for method {method!r} (a Sobol "
                                                   f"sequence is balanced only at 2^m points), got {samples}")
-    params_tab = _table(tab.get("parameters", {}), source, "monte_carlo.parameters")
-    if not params_tab:
-        raise _err(source, "monte_carlo.parameters", "expected at least one parameter table, got an empty table")
-    params = []
-    for k, spec in params_tab.items():
-        pk = f"monte_carlo.parameters.{k}"
-        if k in _KIND_KEYS:
-            raise _err(source, pk, f"cannot be drawn: list the kinds in `{_KIND_KEYS[k]} = [...]`")
-        spec = _table(spec, source, pk)
-        kind = spec.get("distribution")
-        if kind not in DISTRIBUTIONS:
-            raise _err(source, f"{pk}.distribution", f"expected one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
-        if kind == "uniform":
-            _check_keys(spec, ("distribution", "low", "high"), source, pk)
-            for need in ("low", "high"):
-                if need not in spec:
-                    raise _err(source, f"{pk}.{need}",
-                               "expected a number (required for a uniform distribution), got none")
-            lo, hi = _number(spec["low"], source, f"{pk}.low"), _number(spec["high"], source, f"{pk}.high")
-            if not hi > lo:
-                raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
-            d = Distribution(k, "uniform", low=lo, high=hi)
-            probes = [lo, hi]
-        elif kind == "normal":
-            _check_keys(spec, ("distribution", "mean", "std", "low", "high"), source, pk)
-            for need in ("mean", "std"):
-                if need not in spec:
-                    raise _err(source, f"{pk}.{need}",
-                               "expected a number (required for a normal distribution), got none")
-            mean = _number(spec["mean"], source, f"{pk}.mean")
-            std = _number(spec["std"], source, f"{pk}.std", 0.0, lo_open=True)
-            nlo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
-            nhi = _number(spec["high"], source, f"{pk}.high") if "high" in spec else None
-            if nlo is not None and nhi is not None and not nhi > nlo:
-                raise _err(source, f"{pk}.high", f"expected a number > low = {nlo}, got {nhi}")
-            d = Distribution(k, "normal", low=nlo, high=nhi, mean=mean, std=std)
-            # An untruncated normal reaches any value; probe 6 sigma (p ~ 1e-9 beyond).
-            probes = [nlo if nlo is not None else mean - 6 * std, nhi if nhi is not None else mean + 6 * std]
-        else:
-            _check_keys(spec, ("distribution", "values"), source, pk)
-            vals = spec.get("values")
-            if not isinstance(vals, list) or not vals:
-                raise _err(source, f"{pk}.values", f"expected a non-empty array, got {vals!r}")
-            canon = []
-            for i, v in enumerate(vals):
-                _, c = _apply(base, {k: v}, source, f"{pk}.values[{i}]")
-                canon.append(c[0][1])
-            d = Distribution(k, "choice", values=tuple(canon))
-            probes = []
-        for v in probes:
-            try:
-                base.with_values({k: v})
-            except ScenarioError as exc:
-                hint = " (truncate the normal with low/high)" if kind == "normal" else ""
-                raise _err(source, pk, f"expected a distribution the scenario accepts{hint}, got one that "
-                                       f"reaches {v!r}: {exc}") from None
-        params.append(d)
-    return MonteCarloSpec(samples=samples, seed=seed, parameters=tuple(params), method=method, repeats=repeats)
+    return method
+
+
+def _mc_parameter(k: str, value: Any, base: Scenario, source: str) -> Distribution:
+    """Monte Carlo parameter ``k``'s table as a :class:`Distribution` whose whole range the
+    scenario accepts."""
+    pk = f"monte_carlo.parameters.{k}"
+    if k in _KIND_KEYS:
+        raise _err(source, pk, f"cannot be drawn: list the kinds in `{_KIND_KEYS[k]} = [...]`")
+    spec = _table(value, source, pk)
+    kind = spec.get("distribution")
+    if kind not in DISTRIBUTIONS:
+        raise _err(source, f"{pk}.distribution", f"expected one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
+    if kind == "uniform":
+        d, probes = _uniform(k, spec, source, pk)
+    elif kind == "normal":
+        d, probes = _normal(k, spec, source, pk)
+    else:
+        d, probes = _choice(k, spec, base, source, pk), []
+    _probe_range(base, k, kind, probes, source, pk)
+    return d
+
+
+def _require(spec: Mapping[str, Any], needs: Sequence[str], kind: str, source: str, pk: str) -> None:
+    """Every key of ``needs`` is in the parameter table ``spec`` of a ``kind`` distribution."""
+    for need in needs:
+        if need not in spec:
+            raise _err(source, f"{pk}.{need}", f"expected a number (required for a {kind} distribution), got none")
+
+
+def _uniform(k: str, spec: Mapping[str, Any], source: str, pk: str) -> tuple[Distribution, list[float]]:
+    """A uniform distribution on [low, high) and the values to probe (its ends)."""
+    _check_keys(spec, ("distribution", "low", "high"), source, pk)
+    _require(spec, ("low", "high"), "uniform", source, pk)
+    lo, hi = _number(spec["low"], source, f"{pk}.low"), _number(spec["high"], source, f"{pk}.high")
+    if not hi > lo:
+        raise _err(source, f"{pk}.high", f"expected a number > low = {lo}, got {hi}")
+    return Distribution(k, "uniform", low=lo, high=hi), [lo, hi]
+
+
+def _normal(k: str, spec: Mapping[str, Any], source: str, pk: str) -> tuple[Distribution, list[float]]:
+    """A normal distribution (truncated to [low, high] where given) and the values to probe."""
+    _check_keys(spec, ("distribution", "mean", "std", "low", "high"), source, pk)
+    _require(spec, ("mean", "std"), "normal", source, pk)
+    mean = _number(spec["mean"], source, f"{pk}.mean")
+    std = _number(spec["std"], source, f"{pk}.std", 0.0, lo_open=True)
+    nlo = _number(spec["low"], source, f"{pk}.low") if "low" in spec else None
+    nhi = _number(spec["high"], source, f"{pk}.high") if "high" in spec else None
+    if nlo is not None and nhi is not None and not nhi > nlo:
+        raise _err(source, f"{pk}.high", f"expected a number > low = {nlo}, got {nhi}")
+    # An untruncated normal reaches any value; probe 6 sigma (p ~ 1e-9 beyond).
+    probes = [nlo if nlo is not None else mean - 6 * std, nhi if nhi is not None else mean + 6 * std]
+    return Distribution(k, "normal", low=nlo, high=nhi, mean=mean, std=std), probes
+
+
+def _choice(k: str, spec: Mapping[str, Any], base: Scenario, source: str, pk: str) -> Distribution:
+    """A choice among ``values``, each validated on ``base`` and made canonical."""
+    _check_keys(spec, ("distribution", "values"), source, pk)
+    vals = spec.get("values")
+    if not isinstance(vals, list) or not vals:
+        raise _err(source, f"{pk}.values", f"expected a non-empty array, got {vals!r}")
+    canon = [_apply(base, {k: v}, source, f"{pk}.values[{i}]")[1][0][1] for i, v in enumerate(vals)]
+    return Distribution(k, "choice", values=tuple(canon))
+
+
+def _probe_range(base: Scenario, k: str, kind: str, probes: Sequence[float], source: str, pk: str) -> None:
+    """The scenario accepts each of ``probes`` (the ends of a distribution's range) at ``k``."""
+    for v in probes:
+        try:
+            base.with_values({k: v})
+        except ScenarioError as exc:
+            hint = " (truncate the normal with low/high)" if kind == "normal" else ""
+            raise _err(source, pk, f"expected a distribution the scenario accepts{hint}, got one that "
+                                   f"reaches {v!r}: {exc}") from None
 
 
 def _attribution(value: Any, base: Scenario, study_plants: tuple[str, ...], source: str) -> AttributionSpec:
@@ -759,39 +798,67 @@ def default_physics_dt_s() -> float:
     return float(Vehicle(VehicleVariant()).dt)
 
 
-def _override_sets(study: Study) -> Iterator[tuple[str, dict[str, Any], tuple[str, ...], tuple[str, ...]]]:
+#: (where, coupled overrides, plants, controllers): one joint combination the checks validate
+OverrideSet = tuple[str, dict[str, Any], tuple[str, ...], tuple[str, ...]]
+
+
+def _override_sets(study: Study) -> Iterator[OverrideSet]:
     """(where, coupled overrides, plants, controllers) for every distinct joint combination
     of the keys checks read together (see ``_COUPLED_PREFIXES``)."""
-    if study.grid:
-        ckeys = [(k, v) for k, v in study.grid if _coupled(k)]
-        for combo in itertools.product(*(v for _, v in ckeys)):
-            o = dict(zip((k for k, _ in ckeys), combo, strict=False))
-            plants = (o["plant.kind"],) if "plant.kind" in o else study.plants
-            ctrls = (o["controller.kind"],) if "controller.kind" in o else study.controllers
-            where = "grid" + (f" combination {json.dumps(o, sort_keys=True)}" if o else "")
-            yield where, o, plants, ctrls
-    if study.monte_carlo is not None:
-        mc_coupled = [d.key for d in study.monte_carlo.parameters if _coupled(d.key)]
-        if mc_coupled:
-            for i, s in enumerate(monte_carlo_draws(study.monte_carlo)):
-                yield f"monte_carlo draw {i}", {k: s[k] for k in mc_coupled}, study.plants, study.controllers
-        else:
-            yield "monte_carlo", {}, study.plants, study.controllers
-    a = study.attribution
-    if a is not None:
-        ctrls = a.controllers or study.controllers
-        nominal = dict(a.nominal)
-        yield "attribution.nominal", nominal, a.plants, ctrls
-        for sname, so in a.sources:
-            yield f"attribution.sources.{sname}", {**nominal, **dict(so)}, a.plants, ctrls
-        if a.include_all:
-            yield "attribution.sources (all together)", {**nominal, **{k: v for _, so in a.sources for k, v in so}}, \
-                a.plants, ctrls
-    if study.ladder is not None:
-        for cname, co in study.ladder.cases:
-            yield f"ladder.cases.{cname}", dict(co), study.ladder.plants, study.ladder.controllers or study.controllers
-    if not (study.grid or study.monte_carlo or a or study.ladder):
+    yield from _grid_override_sets(study)
+    yield from _monte_carlo_override_sets(study)
+    yield from _attribution_override_sets(study)
+    yield from _ladder_override_sets(study)
+    if not (study.grid or study.monte_carlo or study.attribution or study.ladder):
         yield "base_scenario", {}, study.plants, study.controllers
+
+
+def _grid_override_sets(study: Study) -> Iterator[OverrideSet]:
+    """Every combination of the grid's coupled keys (one, empty, when none is coupled)."""
+    if not study.grid:
+        return
+    ckeys = [(k, v) for k, v in study.grid if _coupled(k)]
+    for combo in itertools.product(*(v for _, v in ckeys)):
+        o = dict(zip((k for k, _ in ckeys), combo, strict=False))
+        plants = (o["plant.kind"],) if "plant.kind" in o else study.plants
+        ctrls = (o["controller.kind"],) if "controller.kind" in o else study.controllers
+        where = "grid" + (f" combination {json.dumps(o, sort_keys=True)}" if o else "")
+        yield where, o, plants, ctrls
+
+
+def _monte_carlo_override_sets(study: Study) -> Iterator[OverrideSet]:
+    """Each Monte Carlo draw's coupled values (one empty set when no parameter is coupled)."""
+    if study.monte_carlo is None:
+        return
+    mc_coupled = [d.key for d in study.monte_carlo.parameters if _coupled(d.key)]
+    if not mc_coupled:
+        yield "monte_carlo", {}, study.plants, study.controllers
+        return
+    for i, s in enumerate(monte_carlo_draws(study.monte_carlo)):
+        yield f"monte_carlo draw {i}", {k: s[k] for k in mc_coupled}, study.plants, study.controllers
+
+
+def _attribution_override_sets(study: Study) -> Iterator[OverrideSet]:
+    """The attribution's nominal, each source on it, and all sources together."""
+    a = study.attribution
+    if a is None:
+        return
+    ctrls = a.controllers or study.controllers
+    nominal = dict(a.nominal)
+    yield "attribution.nominal", nominal, a.plants, ctrls
+    for sname, so in a.sources:
+        yield f"attribution.sources.{sname}", {**nominal, **dict(so)}, a.plants, ctrls
+    if a.include_all:
+        yield "attribution.sources (all together)", {**nominal, **{k: v for _, so in a.sources for k, v in so}}, \
+            a.plants, ctrls
+
+
+def _ladder_override_sets(study: Study) -> Iterator[OverrideSet]:
+    """Each case of the ladder."""
+    if study.ladder is None:
+        return
+    for cname, co in study.ladder.cases:
+        yield f"ladder.cases.{cname}", dict(co), study.ladder.plants, study.ladder.controllers or study.controllers
 
 
 def check_plan(study: Study) -> tuple[Path, ...]:
@@ -817,30 +884,42 @@ def check_plan(study: Study) -> tuple[Path, ...]:
         except ScenarioError as exc:
             raise _err(src, where, str(exc)) from None
         for ctrl in ctrls:
-            ckey = json.dumps([ctrl, scn.to_dict()["controller"], scn.disturbance.measured], sort_keys=True)
-            if ckey not in built:
-                try:
-                    path = resolve_config_path(scn, scn.controller.config)
-                    files[str(path)] = path
-                    read_study_toml(path, "controller tuning")  # non-UTF-8 / bad TOML named here
-                    built[ckey] = float(build_controller(scn, ctrl).Ts)
-                except (StudyError, ScenarioError) as exc:
-                    raise _err(src, where, f"controller {ctrl!r}: controller.config: {exc}") from None
-                except Exception as exc:  # noqa: BLE001 - any failure to build is a bad input here
-                    raise _err(src, where, f"controller {ctrl!r} cannot be built from "
-                                     f"'controller.config' = {scn.controller.config!r} and 'controller.*': "
-                                     f"{type(exc).__name__}: {exc}") from None
-            Ts = built[ckey]
-            dur = scn.run.duration_s
-            if not whole_multiple(dur, Ts):
-                raise _err(src, where, f"run.duration_s: expected a whole number of the {ctrl} controller's "
-                                       f"samples Ts = {Ts} s, got {dur} s")
-            if any(p in MUJOCO_STEPPED_PLANTS for p in plants):
-                dt = scn.run.physics_dt_s or default_physics_dt_s()
-                if not whole_multiple(Ts, dt):
-                    raise _err(src, where, f"run.physics_dt_s: expected a MuJoCo physics step that divides the "
-                                           f"{ctrl} controller's Ts = {Ts} s, got {dt} s")
+            Ts = _controller_Ts(scn, ctrl, src, where, built, files)
+            _check_timing(scn, ctrl, Ts, plants, src, where)
     return tuple(files.values())
+
+
+def _controller_Ts(scn: Scenario, ctrl: str, src: str, where: str, built: dict[str, float],
+                   files: dict[str, Path]) -> float:
+    """The sample time Ts, s, of controller kind ``ctrl`` built for ``scn``; a build is
+    memoised in ``built`` by what it reads, and the tuning file it reads is added to ``files``."""
+    ckey = json.dumps([ctrl, scn.to_dict()["controller"], scn.disturbance.measured], sort_keys=True)
+    if ckey not in built:
+        try:
+            path = resolve_config_path(scn, scn.controller.config)
+            files[str(path)] = path
+            read_study_toml(path, "controller tuning")  # non-UTF-8 / bad TOML named here
+            built[ckey] = float(build_controller(scn, ctrl).Ts)
+        except (StudyError, ScenarioError) as exc:
+            raise _err(src, where, f"controller {ctrl!r}: controller.config: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - any failure to build is a bad input here
+            raise _err(src, where, f"controller {ctrl!r} cannot be built from "
+                             f"'controller.config' = {scn.controller.config!r} and 'controller.*': "
+                             f"{type(exc).__name__}: {exc}") from None
+    return built[ckey]
+
+
+def _check_timing(scn: Scenario, ctrl: str, Ts: float, plants: Sequence[str], src: str, where: str) -> None:
+    """The run's duration is a whole number of samples Ts, s; on a MuJoCo plant the physics step divides Ts."""
+    dur = scn.run.duration_s
+    if not whole_multiple(dur, Ts):
+        raise _err(src, where, f"run.duration_s: expected a whole number of the {ctrl} controller's "
+                               f"samples Ts = {Ts} s, got {dur} s")
+    if any(p in MUJOCO_STEPPED_PLANTS for p in plants):
+        dt = scn.run.physics_dt_s or default_physics_dt_s()
+        if not whole_multiple(Ts, dt):
+            raise _err(src, where, f"run.physics_dt_s: expected a MuJoCo physics step that divides the "
+                                   f"{ctrl} controller's Ts = {Ts} s, got {dt} s")
 
 
 # --------------------------------------------------------------------------- expansion
@@ -963,43 +1042,73 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
     if max_runs is not None and bound > max_runs:
         raise PlanTooLarge(f"{study.source}: the plan has up to {bound:,} runs, more than the size guard of "
                            f"{max_runs:,}; check the grid, or allow it explicitly (--max-plan {bound})")
-    det_memo: dict[str, bool] = {}
+    plan = _Expansion(study)
+    plan.add_grid()
+    plan.add_monte_carlo()
+    plan.add_attribution()
+    plan.add_ladder()
+    if not (study.grid or study.monte_carlo or study.attribution or study.ladder):
+        plan.add(study.plants, study.controllers, (), "base", study.seeds)
+    return list(plan.runs.values())
 
-    def deterministic(overrides: Sequence[Override]) -> bool:
+
+class _Expansion:
+    """The runs of one study as its sections add them (see :func:`expand_study`): ``runs``
+    by id, a run asked for twice flown once with both tags."""
+
+    def __init__(self, study: Study) -> None:
+        self.study = study
+        self.runs: dict[str, PlannedRun] = {}
+        self._det_memo: dict[str, bool] = {}
+        self._digest_json = json.dumps(study.base_digest)
+
+    def deterministic(self, overrides: Sequence[Override]) -> bool:
+        """Nothing in the run with ``overrides`` draws random numbers (memoised by the keys
+        its randomness depends on)."""
         rel = [(k, v) for k, v in overrides if k.startswith(_RANDOM_PREFIXES)]
         key = json.dumps(rel, sort_keys=True)
-        hit = det_memo.get(key)
+        hit = self._det_memo.get(key)
         if hit is None:
-            hit = det_memo[key] = not random_elements(study.base.with_values(dict(rel)) if rel else study.base)
+            base = self.study.base
+            hit = self._det_memo[key] = not random_elements(base.with_values(dict(rel)) if rel else base)
         return hit
 
-    specs: dict[str, PlannedRun] = {}
-    digest_json = json.dumps(study.base_digest)
-    sha256 = hashlib.sha256
+    def canonical(self, overrides: Mapping[str, Any], key: str) -> tuple[Override, ...]:
+        """``overrides`` validated on the base scenario, as sorted canonical pairs."""
+        return _apply(self.study.base, overrides, self.study.source, key)[1]
 
-    def add(plants: Sequence[str], ctrls: Sequence[str], canon: tuple[Override, ...], tag: str,
+    def add(self, plants: Sequence[str], ctrls: Sequence[str], canon: tuple[Override, ...], tag: str,
             seeds: Sequence[int]) -> None:
-        if len(seeds) > 1 and deterministic(canon):
+        """Every plant x controller x seed run with overrides ``canon``, tagged ``tag``
+        (``{plant}`` filled in); a deterministic run is flown with its first seed only."""
+        if len(seeds) > 1 and self.deterministic(canon):
             seeds = seeds[:1]  # nothing random in the run: every seed would fly the same run
         # run_id's canonical JSON, built once per override set (the same bytes as run_id)
         ov_json = json.dumps([[k, v] for k, v in sorted(canon)], sort_keys=True, separators=(",", ":"))
         for plant in plants:
             t = tag.format(plant=plant)
             for ctrl in ctrls:
-                head = (f'{{"base":{digest_json},"controller":{json.dumps(ctrl)},"overrides":{ov_json},'
+                head = (f'{{"base":{self._digest_json},"controller":{json.dumps(ctrl)},"overrides":{ov_json},'
                         f'"plant":{json.dumps(plant)},"seed":')
-                for seed in seeds:
-                    rid = sha256(f"{head}{int(seed)}}}".encode()).hexdigest()[:16]
-                    old = specs.get(rid)
-                    if old is None:
-                        specs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, (t,))
-                    elif t not in old.tags:
-                        specs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, old.tags + (t,))
+                self._add_seeds(head, plant, ctrl, canon, t, seeds)
 
-    def canonical(overrides: Mapping[str, Any], key: str) -> tuple[Override, ...]:
-        return _apply(study.base, overrides, study.source, key)[1]
+    def _add_seeds(self, head: str, plant: str, ctrl: str, canon: tuple[Override, ...], tag: str,
+                   seeds: Sequence[int]) -> None:
+        """One run per seed; ``head`` is the run id's canonical JSON up to the seed."""
+        runs, sha256 = self.runs, hashlib.sha256
+        for seed in seeds:
+            rid = sha256(f"{head}{int(seed)}}}".encode()).hexdigest()[:16]
+            old = runs.get(rid)
+            if old is None:
+                runs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, (tag,))
+            elif tag not in old.tags:
+                runs[rid] = PlannedRun(rid, plant, ctrl, canon, seed, old.tags + (tag,))
 
-    if study.grid:
+    def add_grid(self) -> None:
+        """Every grid point (row-major over the keys as written), on the study's seeds."""
+        study = self.study
+        if not study.grid:
+            return
         order = sorted(range(len(study.grid)), key=lambda i: study.grid[i][0])
         keys = [study.grid[i][0] for i in order]
         kp = keys.index("plant.kind") if "plant.kind" in keys else None
@@ -1008,9 +1117,13 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
             canon = tuple((keys[n], combo[i]) for n, i in enumerate(order))
             plants = (canon[kp][1],) if kp is not None else study.plants
             ctrls = (canon[kc][1],) if kc is not None else study.controllers
-            add(plants, ctrls, canon, "grid", study.seeds)
-    if study.monte_carlo is not None:
-        mc = study.monte_carlo
+            self.add(plants, ctrls, canon, "grid", study.seeds)
+
+    def add_monte_carlo(self) -> None:
+        """Every Monte Carlo draw, each on its own noise seeds (``repeats`` of them)."""
+        study, mc = self.study, self.study.monte_carlo
+        if mc is None:
+            return
         roles = saltelli_roles(mc)
         for i, (draw, (block, row)) in enumerate(zip(monte_carlo_draws(mc), roles, strict=False)):
             canon = tuple(sorted(draw.items()))
@@ -1019,25 +1132,32 @@ def expand_study(study: Study, max_runs: int | None = DEFAULT_MAX_RUNS) -> list[
             mc_seeds = [noise_seed(mc.seed, seed_draw, r) for r in range(mc.repeats)]
             tag = f"monte_carlo/{i}" if block in ("A", "B") else f"saltelli/{block}/{row}"
             if mc.method == "saltelli" and block in ("A", "B"):
-                add(study.plants, study.controllers, canon, f"saltelli/{block}/{row}", mc_seeds)
-            add(study.plants, study.controllers, canon, tag, mc_seeds)
-    if study.attribution is not None:
-        a = study.attribution
+                self.add(study.plants, study.controllers, canon, f"saltelli/{block}/{row}", mc_seeds)
+            self.add(study.plants, study.controllers, canon, tag, mc_seeds)
+
+    def add_attribution(self) -> None:
+        """The attribution's nominal, each source on it and all sources together, per plant."""
+        study, a = self.study, self.study.attribution
+        if a is None:
+            return
         ctrls = a.controllers or study.controllers
         seeds = a.seeds or study.seeds
         nominal = dict(a.nominal)
-        add(a.plants, ctrls, canonical(nominal, "attribution.nominal"), "attribution/{plant}/nominal", seeds)
+        self.add(a.plants, ctrls, self.canonical(nominal, "attribution.nominal"), "attribution/{plant}/nominal",
+                 seeds)
         for sname, so in a.sources:
-            add(a.plants, ctrls, canonical({**nominal, **dict(so)}, f"attribution.sources.{sname}"),
-                f"attribution/{{plant}}/source/{sname}", seeds)
+            self.add(a.plants, ctrls, self.canonical({**nominal, **dict(so)}, f"attribution.sources.{sname}"),
+                     f"attribution/{{plant}}/source/{sname}", seeds)
         if a.include_all:
             merged = {**nominal, **{k: v for _, so in a.sources for k, v in so}}
-            add(a.plants, ctrls, canonical(merged, "attribution.sources"), "attribution/{plant}/all", seeds)
-    if study.ladder is not None:
-        lad = study.ladder
+            self.add(a.plants, ctrls, self.canonical(merged, "attribution.sources"), "attribution/{plant}/all",
+                     seeds)
+
+    def add_ladder(self) -> None:
+        """Each case of the ladder on each of its plants."""
+        study, lad = self.study, self.study.ladder
+        if lad is None:
+            return
         for cname, co in lad.cases:
-            add(lad.plants, lad.controllers or study.controllers, canonical(dict(co), f"ladder.cases.{cname}"),
-                f"ladder/{cname}", lad.seeds or study.seeds)
-    if not (study.grid or study.monte_carlo or study.attribution or study.ladder):
-        add(study.plants, study.controllers, (), "base", study.seeds)
-    return list(specs.values())
+            self.add(lad.plants, lad.controllers or study.controllers,
+                     self.canonical(dict(co), f"ladder.cases.{cname}"), f"ladder/{cname}", lad.seeds or study.seeds)
