@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from auvsim.study.plan import SCALAR_METRICS, Study
+from auvsim.study.plan import SCALAR_METRICS, AttributionSpec, MonteCarloSpec, Study
 from auvsim.study.stats import bootstrap_ci, paired, quantile, quantile_stat, sobol_indices
 from auvsim.study.store import RunRecord, RunStatus
 from mpc.types import QPStatus
@@ -306,37 +306,57 @@ def sobol_rows(study: Study, records: Sequence[RunRecord],
     if mc is None or mc.method != "saltelli":
         return []
     metrics = metrics or (study.attribution.metric if study.attribution else "iae_depth", "max_abs_depth_error_m")
-    d, n = len(mc.parameters), mc.samples
-    by_role: dict[tuple[str, str, str, int], list[RunRecord]] = defaultdict(list)
+    by_role = _saltelli_records(records)
+    rows = []
+    for plant in study.plants:
+        for ctrl in study.controllers:
+            for m in metrics:
+                rows.extend(_sobol_metric_rows(mc, by_role, plant, ctrl, m))
+    return rows
+
+
+SaltelliKey = tuple[str, str, str, int]  # (plant, controller, block, row)
+
+
+def _saltelli_records(records: Sequence[RunRecord]) -> dict[SaltelliKey, list[RunRecord]]:
+    """The records of each Saltelli role (tag ``saltelli/<block>/<row>``), by plant and controller."""
+    by_role: dict[SaltelliKey, list[RunRecord]] = defaultdict(list)
     for r in records:
         for t in r.tags:
             if t.startswith("saltelli/"):
                 _, block, row = t.split("/")
                 by_role[(r.plant, r.controller, block, int(row))].append(r)
-    rows = []
-    for plant in study.plants:
-        for ctrl in study.controllers:
-            for m in metrics:
-                def f(block: str, plant: str = plant, ctrl: str = ctrl, m: str = m) -> np.ndarray:
-                    out = np.full(n, np.nan)
-                    for j in range(n):
-                        recs = by_role.get((plant, ctrl, block, j), [])
-                        vals = [scalar_metrics(r)[m] for r in recs]  # diverged/failed: NaN, row dropped
-                        vals = [x for x in vals if not math.isnan(x)]
-                        out[j] = np.mean(vals) if len(vals) == len(recs) and vals else np.nan
-                    return out
+    return by_role
 
-                fA, fB = f("A"), f("B")
-                if np.all(np.isnan(fA)):
-                    continue
-                fAB = np.array([f(f"AB{i}") for i in range(d)])
-                s = sobol_indices(fA, fB, fAB)
-                for i, p in enumerate(mc.parameters):
-                    rows.append({"plant": plant, "controller": ctrl, "metric": m, "parameter": p.key,
-                                 "S1": s.S1[i], "S1_lo": s.S1_ci[i, 0], "S1_hi": s.S1_ci[i, 1],
-                                 "ST": s.ST[i], "ST_lo": s.ST_ci[i, 0], "ST_hi": s.ST_ci[i, 1],
-                                 "n_base_rows": n, "n_used": s.n_used, "n_dropped": s.n_dropped})
-    return rows
+
+def _block_values(by_role: Mapping[SaltelliKey, list[RunRecord]], plant: str, ctrl: str, block: str, n: int,
+                  m: str) -> np.ndarray:
+    """(n,) metric ``m`` of each row of Saltelli ``block``: the mean over its repeats, NaN
+    where a repeat has no value (diverged, failed, undefined: the row is dropped)."""
+    out = np.full(n, np.nan)
+    for j in range(n):
+        recs = by_role.get((plant, ctrl, block, j), [])
+        vals = [scalar_metrics(r)[m] for r in recs]  # diverged/failed: NaN, row dropped
+        vals = [x for x in vals if not math.isnan(x)]
+        out[j] = np.mean(vals) if len(vals) == len(recs) and vals else np.nan
+    return out
+
+
+def _sobol_metric_rows(mc: MonteCarloSpec, by_role: Mapping[SaltelliKey, list[RunRecord]], plant: str, ctrl: str,
+                       m: str) -> list[dict[str, Any]]:
+    """One sobol.csv row per parameter for metric ``m`` of ``ctrl`` on ``plant`` (none
+    when no A row has a value)."""
+    d, n = len(mc.parameters), mc.samples
+    fA, fB = _block_values(by_role, plant, ctrl, "A", n, m), _block_values(by_role, plant, ctrl, "B", n, m)
+    if np.all(np.isnan(fA)):
+        return []
+    fAB = np.array([_block_values(by_role, plant, ctrl, f"AB{i}", n, m) for i in range(d)])
+    s = sobol_indices(fA, fB, fAB)
+    return [{"plant": plant, "controller": ctrl, "metric": m, "parameter": p.key,
+             "S1": s.S1[i], "S1_lo": s.S1_ci[i, 0], "S1_hi": s.S1_ci[i, 1],
+             "ST": s.ST[i], "ST_lo": s.ST_ci[i, 0], "ST_hi": s.ST_ci[i, 1],
+             "n_base_rows": n, "n_used": s.n_used, "n_dropped": s.n_dropped}
+            for i, p in enumerate(mc.parameters)]
 
 
 def _trace_deviation(rec: RunRecord, nominal: RunRecord | None) -> float:
@@ -370,10 +390,18 @@ def _paired_delta(recs: Sequence[RunRecord], nominal: Mapping[int, RunRecord], m
             vals.append(scalar_metrics(r)[metric] - scalar_metrics(nm)[metric])
             devs.append(_trace_deviation(r, nm))
     v = np.array([x for x in vals if not math.isnan(x)])
-    lo, hi = bootstrap_ci(v) if v.size >= 2 and np.ptp(v) > 0 else ((float(v[0]),) * 2 if v.size else (math.nan,) * 2)
+    lo, hi = _delta_interval(v)
     dv = [x for x in devs if not math.isnan(x)]
     return {"delta": float(v.mean()) if v.size else math.nan, "delta_lo": lo, "delta_hi": hi, "n_pairs": int(v.size),
             "deviation_rms_m": float(np.mean(dv)) if dv else math.nan}
+
+
+def _delta_interval(v: np.ndarray) -> tuple[float, float]:
+    """Bootstrap interval of the mean of the deltas ``v``; exact (lo = hi) when they are all
+    equal, (nan, nan) when there are none."""
+    if v.size >= 2 and np.ptp(v) > 0:
+        return bootstrap_ci(v)
+    return (float(v[0]),) * 2 if v.size else (math.nan,) * 2
 
 
 ATTRIBUTION_COLUMNS = ("plant", "controller", "kind", "source", "metric", "n_runs", "n_not_ok", "value", "value_lo",
@@ -397,70 +425,111 @@ def attribution_rows(study: Study, records: Sequence[RunRecord]) -> list[dict[st
     rows: list[dict[str, Any]] = []
     tags = _by_tag(records)
     if a is not None:
-        metric = a.metric
         for plant in a.plants:
             for ctrl in a.controllers or study.controllers:
-                def pick(role: str, plant: str = plant, ctrl: str = ctrl) -> list[RunRecord]:
-                    return sorted((r for r in tags.get(f"attribution/{plant}/{role}", []) if r.controller == ctrl),
-                                  key=lambda r: r.seed)
-
-                nominal = pick("nominal")
-                nom_by_seed = {r.seed: r for r in nominal}
-                found: list[dict[str, Any]] = []
-                m_nom, lo_nom, hi_nom = _mean_ci([scalar_metrics(r)[metric] for r in nominal])
-                base = {"plant": plant, "controller": ctrl, "metric": metric}
-                found.append({**base, "kind": "nominal", "source": "nominal", **_cnt(nominal), "value": m_nom,
-                              "value_lo": lo_nom, "value_hi": hi_nom, "overrides": _okey(dict(a.nominal))})
-                roles = [(s, f"source/{s}", "source", _okey(dict(so))) for s, so in a.sources]
-                if a.include_all:
-                    roles.append(("all", "all", "all", "all sources"))
-                per_seed_sum: dict[int, float] = defaultdict(float)
-                for name, role, kind, ov in roles:
-                    recs = pick(role)
-                    v, lo, hi = _mean_ci([scalar_metrics(r)[metric] for r in recs])
-                    found.append({**base, "kind": kind, "source": name, **_cnt(recs), "value": v, "value_lo": lo,
-                                  "value_hi": hi, **_paired_delta(recs, nom_by_seed, metric), "overrides": ov})
-                    if kind == "source":
-                        for seed in nom_by_seed:
-                            r = next((x for x in recs if x.seed == seed), recs[0] if recs else None)
-                            dv = (scalar_metrics(r)[metric] - scalar_metrics(nom_by_seed[seed])[metric]
-                                  if r is not None else math.nan)
-                            per_seed_sum[seed] += dv
-                srcs = [f for f in found if f["kind"] == "source"]
-                order = sorted((f for f in srcs if not math.isnan(f["delta"])), key=lambda f: -abs(f["delta"]))
-                for k, f in enumerate(order, start=1):
-                    f["rank_abs_delta"] = k
-                all_row = next((f for f in found if f["kind"] == "all"), None)
-                if all_row is not None:
-                    inter = []
-                    for r in pick("all"):
-                        for seed, nm in ([(r.seed, nom_by_seed[r.seed])] if r.seed in nom_by_seed
-                                         else list(nom_by_seed.items())):
-                            inter.append(scalar_metrics(r)[metric] - scalar_metrics(nm)[metric] - per_seed_sum[seed])
-                    iv = np.array([x for x in inter if not math.isnan(x)])
-                    lo, hi = (bootstrap_ci(iv) if iv.size >= 2 and np.ptp(iv) > 0
-                              else ((float(iv[0]),) * 2 if iv.size else (math.nan,) * 2))
-                    found.append({**base, "kind": "interaction", "source": "interaction", "n_runs": 0, "n_not_ok": 0,
-                                  "delta": float(iv.mean()) if iv.size else math.nan, "delta_lo": lo, "delta_hi": hi,
-                                  "n_pairs": int(iv.size), "overrides": "all - nominal - sum of single-source deltas"})
-                rows.extend(found)
+                rows.extend(_attribution_block(a, tags, plant, ctrl))
     if study.ladder is not None:
-        metric = a.metric if a is not None else "iae_depth"
-        for cname, _ in study.ladder.cases:
-            for ctrl in study.ladder.controllers or study.controllers:
-                prev: tuple[str, dict[int, RunRecord]] | None = None
-                for plant in study.ladder.plants:
-                    recs = [r for r in tags.get(f"ladder/{cname}", []) if r.plant == plant and r.controller == ctrl]
-                    v, lo, hi = _mean_ci([scalar_metrics(r)[metric] for r in recs])
-                    row = {"plant": plant, "controller": ctrl, "kind": "ladder", "metric": metric, **_cnt(recs),
-                           "value": v, "value_lo": lo, "value_hi": hi, "overrides": cname}
-                    if prev is not None:
-                        row["source"] = f"{cname}: {prev[0]} -> {plant}"
-                        row.update(_paired_delta(recs, prev[1], metric))
-                    else:
-                        row["source"] = f"{cname}: {plant}"
-                    rows.append(row)
-                    prev = (plant, {r.seed: r for r in recs})
+        rows.extend(_ladder_attribution_rows(study, tags, a.metric if a is not None else "iae_depth"))
+    return rows
+
+
+def _role_records(tags: Mapping[str, list[RunRecord]], plant: str, ctrl: str, role: str) -> list[RunRecord]:
+    """The runs of attribution ``role`` (nominal, source/<name>, all) of ``ctrl`` on ``plant``, by seed."""
+    return sorted((r for r in tags.get(f"attribution/{plant}/{role}", []) if r.controller == ctrl),
+                  key=lambda r: r.seed)
+
+
+def _attribution_block(a: AttributionSpec, tags: Mapping[str, list[RunRecord]], plant: str,
+                       ctrl: str) -> list[dict[str, Any]]:
+    """The attribution rows of ``ctrl`` on ``plant``: nominal, each source and all (with
+    their paired deltas and the sources' rank), and the interaction."""
+    metric = a.metric
+    nominal = _role_records(tags, plant, ctrl, "nominal")
+    nom_by_seed = {r.seed: r for r in nominal}
+    m_nom, lo_nom, hi_nom = _mean_ci([scalar_metrics(r)[metric] for r in nominal])
+    base = {"plant": plant, "controller": ctrl, "metric": metric}
+    found: list[dict[str, Any]] = [{**base, "kind": "nominal", "source": "nominal", **_cnt(nominal), "value": m_nom,
+                                    "value_lo": lo_nom, "value_hi": hi_nom, "overrides": _okey(dict(a.nominal))}]
+    roles = [(s, f"source/{s}", "source", _okey(dict(so))) for s, so in a.sources]
+    if a.include_all:
+        roles.append(("all", "all", "all", "all sources"))
+    per_seed_sum: dict[int, float] = defaultdict(float)
+    for name, role, kind, ov in roles:
+        recs = _role_records(tags, plant, ctrl, role)
+        v, lo, hi = _mean_ci([scalar_metrics(r)[metric] for r in recs])
+        found.append({**base, "kind": kind, "source": name, **_cnt(recs), "value": v, "value_lo": lo,
+                      "value_hi": hi, **_paired_delta(recs, nom_by_seed, metric), "overrides": ov})
+        if kind == "source":
+            _add_source_deltas(per_seed_sum, recs, nom_by_seed, metric)
+    _rank_sources(found)
+    if a.include_all:
+        found.append({**base, **_interaction(_role_records(tags, plant, ctrl, "all"), nom_by_seed, per_seed_sum,
+                                             metric)})
+    return found
+
+
+def _add_source_deltas(per_seed_sum: dict[int, float], recs: Sequence[RunRecord],
+                       nom_by_seed: Mapping[int, RunRecord], metric: str) -> None:
+    """Add one source's delta against the nominal to ``per_seed_sum``, seed by seed (a
+    deterministic source run, flown once, stands for every seed)."""
+    for seed in nom_by_seed:
+        r = next((x for x in recs if x.seed == seed), recs[0] if recs else None)
+        dv = (scalar_metrics(r)[metric] - scalar_metrics(nom_by_seed[seed])[metric]
+              if r is not None else math.nan)
+        per_seed_sum[seed] += dv
+
+
+def _rank_sources(found: Sequence[dict[str, Any]]) -> None:
+    """``rank_abs_delta`` of each source row with a delta: 1 for the largest |delta|."""
+    srcs = [f for f in found if f["kind"] == "source"]
+    order = sorted((f for f in srcs if not math.isnan(f["delta"])), key=lambda f: -abs(f["delta"]))
+    for k, f in enumerate(order, start=1):
+        f["rank_abs_delta"] = k
+
+
+def _interaction(all_recs: Sequence[RunRecord], nom_by_seed: Mapping[int, RunRecord],
+                 per_seed_sum: Mapping[int, float], metric: str) -> dict[str, Any]:
+    """The interaction row's columns: delta_all - sum of the single-source deltas, per seed,
+    with its interval."""
+    inter = []
+    for r in all_recs:
+        for seed, nm in ([(r.seed, nom_by_seed[r.seed])] if r.seed in nom_by_seed else list(nom_by_seed.items())):
+            inter.append(scalar_metrics(r)[metric] - scalar_metrics(nm)[metric] - per_seed_sum[seed])
+    iv = np.array([x for x in inter if not math.isnan(x)])
+    lo, hi = _delta_interval(iv)
+    return {"kind": "interaction", "source": "interaction", "n_runs": 0, "n_not_ok": 0,
+            "delta": float(iv.mean()) if iv.size else math.nan, "delta_lo": lo, "delta_hi": hi,
+            "n_pairs": int(iv.size), "overrides": "all - nominal - sum of single-source deltas"}
+
+
+def _ladder_attribution_rows(study: Study, tags: Mapping[str, list[RunRecord]], metric: str) -> list[dict[str, Any]]:
+    """Rows of kind ``ladder``: each case's rungs, each against the rung below, per controller."""
+    assert study.ladder is not None
+    rows: list[dict[str, Any]] = []
+    for cname, _ in study.ladder.cases:
+        for ctrl in study.ladder.controllers or study.controllers:
+            rows.extend(_ladder_rungs(study.ladder.plants, tags.get(f"ladder/{cname}", []), cname, ctrl, metric))
+    return rows
+
+
+def _ladder_rungs(plants: Sequence[str], case_recs: Sequence[RunRecord], cname: str, ctrl: str,
+                  metric: str) -> list[dict[str, Any]]:
+    """One row per rung (plant) of ladder case ``cname`` for ``ctrl``; a rung above the
+    first carries its paired delta against the rung below."""
+    rows: list[dict[str, Any]] = []
+    prev: tuple[str, dict[int, RunRecord]] | None = None
+    for plant in plants:
+        recs = [r for r in case_recs if r.plant == plant and r.controller == ctrl]
+        v, lo, hi = _mean_ci([scalar_metrics(r)[metric] for r in recs])
+        row = {"plant": plant, "controller": ctrl, "kind": "ladder", "metric": metric, **_cnt(recs),
+               "value": v, "value_lo": lo, "value_hi": hi, "overrides": cname}
+        if prev is not None:
+            row["source"] = f"{cname}: {prev[0]} -> {plant}"
+            row.update(_paired_delta(recs, prev[1], metric))
+        else:
+            row["source"] = f"{cname}: {plant}"
+        rows.append(row)
+        prev = (plant, {r.seed: r for r in recs})
     return rows
 
 
