@@ -91,9 +91,7 @@ def write_heatmaps(study: Study, records: Sequence[RunRecord], out: Path) -> lis
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
 
-    kx, ky = study.output.heatmap_axes
     paths = []
     for plant in study.all_plants:
         for metric in study.output.heatmap_metrics:
@@ -101,56 +99,92 @@ def write_heatmaps(study: Study, records: Sequence[RunRecord], out: Path) -> lis
             ctrls = [c for c in study.all_controllers if c in grids]
             if not ctrls:
                 continue
-            finite = np.concatenate([grids[c]["mean"][np.isfinite(grids[c]["mean"])] for c in ctrls])
-            vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-            if vmax == vmin:
-                vmax = vmin + 1e-12
-            fig, axes = plt.subplots(1, len(ctrls), figsize=(4.4 * len(ctrls) + 1.4, 4.0), squeeze=False,
-                                     constrained_layout=True)
-            im = None
-            for ax, c in zip(axes[0], ctrls, strict=False):
-                g = grids[c]
-                im = ax.imshow(g["mean"], origin="lower", aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
-                ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
-                ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
-                ax.set_xlabel(kx)
-                ax.set_ylabel(ky)
-                ax.set_title(f"{c} on {plant}")
-                for j in range(len(ys)):
-                    for i in range(len(xs)):
-                        v = g["mean"][j, i]
-                        notes = []
-                        if g["n_failed"][j, i]:
-                            notes.append(f"{int(g['n_failed'][j, i])} failed")
-                        if g["n_diverged"][j, i]:
-                            notes.append(f"{int(g['n_diverged'][j, i])} div")
-                        if np.isfinite(v):
-                            text = f"{v:.3g}"
-                            color = "white" if v < 0.5 * (vmin + vmax) else "black"
-                        elif g["n_unsettled"][j, i]:
-                            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, facecolor="0.8", hatch="///",
-                                                   edgecolor="0.45", linewidth=0))
-                            text, color = "never\nsettled", "black"
-                        elif g["n_ok"][j, i] == 0 and notes:
-                            ax.plot(i, j, marker="x", color="red", markersize=14, markeredgewidth=2.5)
-                            text, color = "", "red"
-                        else:
-                            text, color = "n/a", "0.4"
-                        if notes:
-                            text = (text + "\n" if text else "") + ", ".join(notes)
-                            color = "red" if not np.isfinite(v) else color
-                        ax.text(i, j, text, ha="center", va="center", color=color, fontsize=6.5)
-            unit = METRIC_UNITS.get(metric, "")
-            assert im is not None  # ctrls is never empty (a study names at least one controller)
-            fig.colorbar(im, ax=axes[0].tolist(), label=f"{metric} [{unit}]" if unit else metric)
-            fig.suptitle(f"{study.name}: {metric} on {plant} (mean over completed runs)\nhatched: completed but never "
-                         "settled (undefined); 'N failed' / 'N div': runs not completed, left out of the value; "
-                         "red x: no run completed", fontsize=8)
+            fig = _heatmap_figure(plt, study, plant, metric, xs, ys, [(c, grids[c]) for c in ctrls])
             path = out / f"heatmap_{metric}_{plant}.png"
             fig.savefig(path, dpi=110)
             plt.close(fig)
             paths.append(path)
     return paths
+
+
+def _color_range(panels: Sequence[tuple[str, Mapping[str, np.ndarray]]]) -> tuple[float, float]:
+    """(vmin, vmax) of the finite cell means of every panel ((0, 1) without any; never equal)."""
+    finite = np.concatenate([g["mean"][np.isfinite(g["mean"])] for _, g in panels])
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if vmax == vmin:
+        vmax = vmin + 1e-12
+    return vmin, vmax
+
+
+def _heatmap_figure(plt: Any, study: Study, plant: str, metric: str, xs: Sequence[Any], ys: Sequence[Any],
+                    panels: Sequence[tuple[str, Mapping[str, np.ndarray]]]) -> Any:
+    """The figure of ``metric`` on ``plant``: one panel per (controller, grid), a shared
+    colour bar with the metric's unit."""
+    assert study.output.heatmap_axes is not None
+    kx, ky = study.output.heatmap_axes
+    vmin, vmax = _color_range(panels)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels) + 1.4, 4.0), squeeze=False,
+                             constrained_layout=True)
+    im = None
+    for ax, (c, g) in zip(axes[0], panels, strict=False):
+        im = _heatmap_panel(ax, g, xs, ys, (kx, ky), f"{c} on {plant}", (vmin, vmax))
+    unit = METRIC_UNITS.get(metric, "")
+    assert im is not None  # ctrls is never empty (a study names at least one controller)
+    fig.colorbar(im, ax=axes[0].tolist(), label=f"{metric} [{unit}]" if unit else metric)
+    fig.suptitle(f"{study.name}: {metric} on {plant} (mean over completed runs)\nhatched: completed but never "
+                 "settled (undefined); 'N failed' / 'N div': runs not completed, left out of the value; "
+                 "red x: no run completed", fontsize=8)
+    return fig
+
+
+def _heatmap_panel(ax: Any, g: Mapping[str, np.ndarray], xs: Sequence[Any], ys: Sequence[Any],
+                   axis_keys: tuple[str, str], title: str, vrange: tuple[float, float]) -> Any:
+    """One controller's panel: the cell means as an image, every cell annotated; returns the image."""
+    vmin, vmax = vrange
+    im = ax.imshow(g["mean"], origin="lower", aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
+    ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
+    ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
+    ax.set_xlabel(axis_keys[0])
+    ax.set_ylabel(axis_keys[1])
+    ax.set_title(title)
+    for j in range(len(ys)):
+        for i in range(len(xs)):
+            _annotate_cell(ax, g, i, j, vrange)
+    return im
+
+
+def _cell_notes(g: Mapping[str, np.ndarray], i: int, j: int) -> list[str]:
+    """The runs of cell (i, j) left out of its value: ``N failed``, ``N div``."""
+    notes = []
+    if g["n_failed"][j, i]:
+        notes.append(f"{int(g['n_failed'][j, i])} failed")
+    if g["n_diverged"][j, i]:
+        notes.append(f"{int(g['n_diverged'][j, i])} div")
+    return notes
+
+
+def _annotate_cell(ax: Any, g: Mapping[str, np.ndarray], i: int, j: int, vrange: tuple[float, float]) -> None:
+    """Label cell (i, j): its value, or hatched ``never settled``, a red cross (no run
+    completed) or ``n/a``; with the runs left out."""
+    v = g["mean"][j, i]
+    notes = _cell_notes(g, i, j)
+    if np.isfinite(v):
+        text = f"{v:.3g}"
+        color = "white" if v < 0.5 * (vrange[0] + vrange[1]) else "black"
+    elif g["n_unsettled"][j, i]:
+        from matplotlib.patches import Rectangle
+
+        ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, facecolor="0.8", hatch="///", edgecolor="0.45", linewidth=0))
+        text, color = "never\nsettled", "black"
+    elif g["n_ok"][j, i] == 0 and notes:
+        ax.plot(i, j, marker="x", color="red", markersize=14, markeredgewidth=2.5)
+        text, color = "", "red"
+    else:
+        text, color = "n/a", "0.4"
+    if notes:
+        text = (text + "\n" if text else "") + ", ".join(notes)
+        color = "red" if not np.isfinite(v) else color
+    ax.text(i, j, text, ha="center", va="center", color=color, fontsize=6.5)
 
 
 def choose_recorded(study: Study, specs: Sequence[PlannedRun], records: Mapping[str, RunRecord]) -> list[int]:
@@ -160,31 +194,45 @@ def choose_recorded(study: Study, specs: Sequence[PlannedRun], records: Mapping[
         return []
     usable = [i for i, s in enumerate(specs)
               if s.id in records and records[s.id].status in (RunStatus.OK, RunStatus.DIVERGED)]
-    chosen: list[int] = []
-    if study.attribution is not None:
-        order = {c: k for k, c in enumerate(study.all_controllers)}
-        seen: set[str] = set()
-        for i in sorted(usable, key=lambda i: (order.get(specs[i].controller, 99), specs[i].seed, i)):
-            for t in specs[i].tags:
-                if t.startswith("attribution/"):
-                    role = t  # one run per role (nominal, each source, all): the first controller's first seed
-                    if role not in seen:
-                        seen.add(role)
-                        chosen.append(i)
-        chosen = sorted(set(chosen))
+    chosen = _one_per_attribution_role(study, specs, usable) if study.attribution is not None else []
     if not chosen:
-        if len(usable) <= cap:
-            chosen = list(usable)
-        else:
-            chosen = [usable[int(round(k * (len(usable) - 1) / max(1, cap - 1)))] for k in range(cap)]
+        chosen = _spread(usable, cap)
+    worst = _worst_per_controller(study, specs, records, usable)
+    picked = list(dict.fromkeys(chosen[: max(0, cap - len(worst))] + worst + chosen))[:cap]
+    return sorted(picked)
+
+
+def _one_per_attribution_role(study: Study, specs: Sequence[PlannedRun], usable: Sequence[int]) -> list[int]:
+    """One run per attribution role (nominal, each source, all): the first controller's
+    first seed; sorted indices."""
+    order = {c: k for k, c in enumerate(study.all_controllers)}
+    seen: set[str] = set()
+    chosen: list[int] = []
+    for i in sorted(usable, key=lambda i: (order.get(specs[i].controller, 99), specs[i].seed, i)):
+        for t in specs[i].tags:
+            if t.startswith("attribution/") and t not in seen:
+                seen.add(t)
+                chosen.append(i)
+    return sorted(set(chosen))
+
+
+def _spread(usable: Sequence[int], cap: int) -> list[int]:
+    """At most ``cap`` of ``usable``, spread evenly over it (first and last included)."""
+    if len(usable) <= cap:
+        return list(usable)
+    return [usable[int(round(k * (len(usable) - 1) / max(1, cap - 1)))] for k in range(cap)]
+
+
+def _worst_per_controller(study: Study, specs: Sequence[PlannedRun], records: Mapping[str, RunRecord],
+                          usable: Sequence[int]) -> list[int]:
+    """The run of largest IAE of each controller (none for a controller without a value)."""
     worst: list[int] = []
     for ctrl in study.all_controllers:
         cand = [(scalar_metrics(records[specs[i].id])["iae_depth"], i) for i in usable if specs[i].controller == ctrl]
         cand = [(v, i) for v, i in cand if not math.isnan(v)]
         if cand:
             worst.append(max(cand)[1])
-    picked = list(dict.fromkeys(chosen[: max(0, cap - len(worst))] + worst + chosen))[:cap]
-    return sorted(picked)
+    return worst
 
 
 def write_recording(study: Study, specs: Sequence[PlannedRun], records: Mapping[str, RunRecord],
