@@ -279,6 +279,29 @@ def _worker_init(driver_pid: int) -> None:
     threading.Thread(target=watch, name="driver-watchdog", daemon=True).start()
 
 
+def _submit_next(ex: Any, pending: dict[Any, list[PlannedRun]], queue: list[list[PlannedRun]],
+                 suspects: list[PlannedRun], isolate: bool, ctx: RunContext) -> None:
+    """Submit the next task to pool ``ex``: the next suspect alone (its second attempt) when
+    isolating, else the next batch of ``queue``; nothing when none is left."""
+    if isolate:
+        if suspects:
+            b = [suspects.pop(0)]
+            pending[ex.submit(run_batch, b, ctx, 2)] = b
+    elif queue:
+        b = queue.pop()
+        pending[ex.submit(run_batch, b, ctx)] = b
+
+
+def _lost_with_pool(b: list[PlannedRun], isolate: bool, suspects: list[PlannedRun], ctx: RunContext,
+                    exc: BaseException) -> Iterator[RunRecord]:
+    """A batch lost with its broken pool: flown alone, its run killed the worker (recorded as
+    failed); else its runs become suspects, to fly one at a time."""
+    if isolate:
+        yield failed_record(b[0], ctx, f"worker: the worker process died while flying this run alone ({exc})", 2)
+    else:
+        suspects.extend(b)
+
+
 class PoolExecutor:
     """A local process pool (see module docstring).
 
@@ -308,43 +331,35 @@ class PoolExecutor:
         queue.reverse()  # pop() from the end keeps plan order
         suspects: list[PlannedRun] = []
         while queue or suspects:
-            isolate = not queue  # only suspects left: one at a time, so a crash names its run
-            ex = self._new_pool(1 if isolate else min(self.workers, len(queue)))
-            pending: dict[Any, list[PlannedRun]] = {}
-            broken = False
-            try:
-                # Bound as defaults: the closure belongs to this pass of the loop (B023).
-                def submit_next(isolate: bool = isolate, pending: dict[Any, list[PlannedRun]] = pending,
-                                ex: Any = ex) -> None:
-                    if isolate:
-                        if suspects:
-                            b = [suspects.pop(0)]
-                            pending[ex.submit(run_batch, b, ctx, 2)] = b
-                    elif queue:
-                        b = queue.pop()
-                        pending[ex.submit(run_batch, b, ctx)] = b
+            yield from self._one_pool(queue, suspects, ctx)
 
-                for _ in range(1 if isolate else 2 * self.workers):
-                    submit_next()
-                while pending:
-                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        b = pending.pop(fut)
-                        try:
-                            records = fut.result()
-                        except BrokenProcessPool as exc:
-                            broken = True
-                            if isolate:
-                                yield failed_record(b[0], ctx, f"worker: the worker process died while flying "
-                                                               f"this run alone ({exc})", 2)
-                            else:
-                                suspects.extend(b)
-                            continue
-                        yield from records
-                        if not broken:
-                            submit_next()
-            finally:
-                self._stop(ex, pending)
+    def _one_pool(self, queue: list[list[PlannedRun]], suspects: list[PlannedRun],
+                  ctx: RunContext) -> Iterator[RunRecord]:
+        """One pool's life: batches from ``queue`` until it is empty or the pool breaks (the
+        batches in flight then join ``suspects``), or, with only suspects left, each
+        suspect alone in a one-worker pool."""
+        isolate = not queue  # only suspects left: one at a time, so a crash names its run
+        ex = self._new_pool(1 if isolate else min(self.workers, len(queue)))
+        pending: dict[Any, list[PlannedRun]] = {}
+        broken = False
+        try:
+            for _ in range(1 if isolate else 2 * self.workers):
+                _submit_next(ex, pending, queue, suspects, isolate, ctx)
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    b = pending.pop(fut)
+                    try:
+                        records = fut.result()
+                    except BrokenProcessPool as exc:
+                        broken = True
+                        yield from _lost_with_pool(b, isolate, suspects, ctx, exc)
+                        continue
+                    yield from records
+                    if not broken:
+                        _submit_next(ex, pending, queue, suspects, isolate, ctx)
+        finally:
+            self._stop(ex, pending)
 
     def _stop(self, ex: Any, pending: dict[Any, Any]) -> None:
         for fut in pending:
@@ -415,53 +430,76 @@ class DaskExecutor:
 
     def run(self, specs: Sequence[PlannedRun], ctx: RunContext) -> Iterator[RunRecord]:
         from distributed import wait
-        from distributed.scheduler import KilledWorker
 
         queue: deque[tuple[list[PlannedRun], int]] = deque((b, 1) for b in _batches(specs, self.batch))
         futs = self._futures
         try:
             while queue or futs:
-                window = max(self.min_in_flight, 2 * self.threads_now())
-                while queue and len(futs) < window:
-                    b, attempt = queue.popleft()
-                    f = self.client.submit(run_batch, b, ctx, attempt, pure=False)
-                    futs[f] = (b, attempt)
-                self.peak_in_flight = max(self.peak_in_flight, len(futs))
+                self._fill(queue, ctx)
                 try:  # wake at least once a second to follow the workers connected now
                     done = wait(list(futs), timeout=1.0, return_when="FIRST_COMPLETED").done
                 except TimeoutError:
                     continue
-                done = list(done)
-                ok = [f for f in done if f.status == "finished"]
-                fetched = dict(zip(ok, self.client.gather(ok, errors="skip"),
-                                   strict=False)) if ok else {}  # one round trip
-                for f in done:
-                    b, attempt = futs.pop(f)
-                    try:
-                        records = fetched[f] if f in fetched else f.result()
-                    except VersionMismatch:
-                        raise
-                    except KilledWorker as exc:
-                        if len(b) > 1:  # which run killed it? fly each alone; the death of a batch
-                            # blames none of its runs, so the split does not spend an attempt
-                            queue.extendleft((([s], attempt) for s in reversed(b)))
-                        elif attempt < self.max_attempts:
-                            queue.appendleft((b, attempt + 1))
-                        else:
-                            yield failed_record(b[0], ctx, f"worker: the Dask worker process died while flying "
-                                                           f"this run, {attempt} times ({exc})", attempt)
-                        continue
-                    except Exception as exc:  # noqa: BLE001 - a lost or cancelled task: bounded retries
-                        if attempt < self.max_attempts:
-                            queue.append((b, attempt + 1))
-                        else:
-                            for s in b:
-                                yield failed_record(s, ctx, f"worker: the Dask task failed {attempt} times "
-                                                            f"({type(exc).__name__}: {exc})", attempt)
-                        continue
-                    yield from records
+                yield from self._collect(list(done), queue, ctx)
         finally:
             self._cancel()
+
+    def _fill(self, queue: deque[tuple[list[PlannedRun], int]], ctx: RunContext) -> None:
+        """Submit from ``queue`` until twice the threads connected now are in flight (at
+        least ``min_in_flight``)."""
+        futs = self._futures
+        window = max(self.min_in_flight, 2 * self.threads_now())
+        while queue and len(futs) < window:
+            b, attempt = queue.popleft()
+            f = self.client.submit(run_batch, b, ctx, attempt, pure=False)
+            futs[f] = (b, attempt)
+        self.peak_in_flight = max(self.peak_in_flight, len(futs))
+
+    def _collect(self, done: list[Any], queue: deque[tuple[list[PlannedRun], int]],
+                 ctx: RunContext) -> Iterator[RunRecord]:
+        """The records of the finished tasks ``done`` (fetched in one round trip); a lost
+        task is re-queued or, out of attempts, recorded as failed. A version mismatch stops."""
+        from distributed.scheduler import KilledWorker
+
+        ok = [f for f in done if f.status == "finished"]
+        fetched = dict(zip(ok, self.client.gather(ok, errors="skip"), strict=False)) if ok else {}  # one round trip
+        for f in done:
+            b, attempt = self._futures.pop(f)
+            try:
+                records = fetched[f] if f in fetched else f.result()
+            except VersionMismatch:
+                raise
+            except KilledWorker as exc:
+                yield from self._worker_died(b, attempt, queue, ctx, exc)
+                continue
+            except Exception as exc:  # noqa: BLE001 - a lost or cancelled task: bounded retries
+                yield from self._task_failed(b, attempt, queue, ctx, exc)
+                continue
+            yield from records
+
+    def _worker_died(self, b: list[PlannedRun], attempt: int, queue: deque[tuple[list[PlannedRun], int]],
+                     ctx: RunContext, exc: BaseException) -> Iterator[RunRecord]:
+        """Batch ``b`` lost with its worker: a batch is split into single runs (the death
+        of a batch blames none of its runs, so the split does not spend an attempt); a
+        single run is retried first, or recorded as failed after ``max_attempts``."""
+        if len(b) > 1:
+            queue.extendleft((([s], attempt) for s in reversed(b)))
+        elif attempt < self.max_attempts:
+            queue.appendleft((b, attempt + 1))
+        else:
+            yield failed_record(b[0], ctx, f"worker: the Dask worker process died while flying "
+                                           f"this run, {attempt} times ({exc})", attempt)
+
+    def _task_failed(self, b: list[PlannedRun], attempt: int, queue: deque[tuple[list[PlannedRun], int]],
+                     ctx: RunContext, exc: BaseException) -> Iterator[RunRecord]:
+        """Batch ``b``'s task failed otherwise (lost, cancelled): retried last, or each run
+        recorded as failed after ``max_attempts``."""
+        if attempt < self.max_attempts:
+            queue.append((b, attempt + 1))
+        else:
+            for s in b:
+                yield failed_record(s, ctx, f"worker: the Dask task failed {attempt} times "
+                                            f"({type(exc).__name__}: {exc})", attempt)
 
     def _cancel(self) -> None:
         if self._futures:

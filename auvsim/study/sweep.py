@@ -39,13 +39,13 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.results.run_folder import drop_none, jsonable
-from auvsim.study.execute import RunContext, iter_records, make_executor
+from auvsim.study.execute import Executor, RunContext, iter_records, make_executor
 from auvsim.study.plan import DEFAULT_MAX_RUNS, PlannedRun, Study
 from auvsim.study.store import ResultStore, RunRecord, RunStatus
 from auvsim.study.tables import (ATTRIBUTION_COLUMNS, attribution_markdown, attribution_rows, comparison_rows,
                                  ladder_markdown, ladder_rows, monte_carlo_rows, paired_rows, run_rows, sobol_rows,
                                  summary_rows, write_csv)
-from auvsim.study.version import current_version
+from auvsim.study.version import ResultsVersion, current_version
 from auvsim.sim.factories import controller_config
 from mpc.pid import PIDConfig
 from auvsim.results.run_folder import start_run_folder
@@ -188,63 +188,22 @@ def run_sweep(
         ``on_result``) propagate after the results are closed and the workers stopped.
     """
     t_start = time.perf_counter()
-    if batch < 1:
-        raise ValueError(f"batch = {batch}: must be >= 1")
-    if max_runs is not None and max_runs < 0:
-        raise ValueError(f"max_runs = {max_runs}: must be >= 0")
+    _check_sweep_args(batch, max_runs)
     out = Path(out_dir)
     specs = list(specs) if specs is not None else study.expand(max_runs=max_plan)
     check_out_dir(out)
     version = current_version(study.controller_files)
     if executor is None:
         executor = make_executor(workers, scheduler, batch, len(specs), connect_timeout_s)
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        lock = lock_folder(out)
-    except BaseException:
-        executor.close()
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+    lock, created = _open_folder(out, executor)
     try:
         store = ResultStore(out, writable=True)
-        try:
-            generation = store.open_generation(version, new_generation)
-        except BaseException:
-            executor.close()
-            if created:
-                lock.close()
-                shutil.rmtree(out, ignore_errors=True)
-            raise
-        existing = store.done()
-        done = {i for i, st in existing.items() if not (retry_failed and st is RunStatus.FAILED)}
-        todo = [s for s in specs if s.id not in done]
-        if max_runs is not None:
-            todo = todo[:max_runs]
+        generation = _open_generation(store, version, new_generation, executor, out, lock, created)
+        done, todo = _missing(store, specs, retry_failed, max_runs)
         _write_provenance(study, out, specs, argv)
         ctx = RunContext(base=study.base, trace_dt_s=study.output.trace_dt_s, cache=cache, version=version,
                          crash_ids=frozenset(crash_ids))
-
-        n_run = n_failed = n_div = 0
-        bar = tqdm(total=len(todo), desc=study.name, unit="run", file=sys.stderr, disable=not progress,
-                   dynamic_ncols=True, smoothing=0.05)
-        results = iter_records(executor, todo, ctx)
-        try:
-            for rec in results:
-                store.append(rec)
-                n_run += 1
-                n_failed += rec.status is RunStatus.FAILED
-                n_div += rec.status is RunStatus.DIVERGED
-                bar.update(1)
-                if n_failed or n_div:
-                    bar.set_postfix(failed=n_failed, diverged=n_div, refresh=False)
-                if on_result is not None:
-                    on_result(rec, n_run)
-        finally:
-            results.close()  # stops the workers if we stopped early
-            bar.close()
-            store.close()
+        n_run, n_failed, n_div = _fly_missing(executor, todo, ctx, store, study.name, progress, on_result)
         all_done = store.done()
         complete = all(s.id in all_done for s in specs)
         if outputs and complete:
@@ -255,6 +214,79 @@ def run_sweep(
                            wall_time_s=time.perf_counter() - t_start)
     finally:
         lock.close()
+
+
+def _check_sweep_args(batch: int, max_runs: int | None) -> None:
+    if batch < 1:
+        raise ValueError(f"batch = {batch}: must be >= 1")
+    if max_runs is not None and max_runs < 0:
+        raise ValueError(f"max_runs = {max_runs}: must be >= 0")
+
+
+def _open_folder(out: Path, executor: Executor) -> tuple[io.TextIOBase, bool]:
+    """Create (when missing) and lock the sweep folder: (the lock, whether this call created
+    it). On failure the executor is closed and a folder this call created removed."""
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return lock_folder(out), created
+    except BaseException:
+        executor.close()
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _open_generation(store: ResultStore, version: ResultsVersion, new_generation: bool, executor: Executor,
+                     out: Path, lock: io.TextIOBase, created: bool) -> str:
+    """The results generation of ``version`` (see :meth:`ResultStore.open_generation`). On
+    failure the executor is closed and a folder this sweep created unlocked and removed."""
+    try:
+        return store.open_generation(version, new_generation)
+    except BaseException:
+        executor.close()
+        if created:
+            lock.close()
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _missing(store: ResultStore, specs: Sequence[PlannedRun], retry_failed: bool,
+             max_runs: int | None) -> tuple[set[str], list[PlannedRun]]:
+    """(ids already done, the runs to fly now: missing ones, failed ones too with
+    ``retry_failed``, at most ``max_runs``)."""
+    existing = store.done()
+    done = {i for i, st in existing.items() if not (retry_failed and st is RunStatus.FAILED)}
+    todo = [s for s in specs if s.id not in done]
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    return done, todo
+
+
+def _fly_missing(executor: Executor, todo: Sequence[PlannedRun], ctx: RunContext, store: ResultStore, name: str,
+                 progress: bool, on_result: Callable[[RunRecord, int], None] | None) -> tuple[int, int, int]:
+    """Fly ``todo`` and append each record as it comes; (runs, failed, diverged) written.
+    The workers are stopped and the store closed however it ends."""
+    n_run = n_failed = n_div = 0
+    bar = tqdm(total=len(todo), desc=name, unit="run", file=sys.stderr, disable=not progress,
+               dynamic_ncols=True, smoothing=0.05)
+    results = iter_records(executor, todo, ctx)
+    try:
+        for rec in results:
+            store.append(rec)
+            n_run += 1
+            n_failed += rec.status is RunStatus.FAILED
+            n_div += rec.status is RunStatus.DIVERGED
+            bar.update(1)
+            if n_failed or n_div:
+                bar.set_postfix(failed=n_failed, diverged=n_div, refresh=False)
+            if on_result is not None:
+                on_result(rec, n_run)
+    finally:
+        results.close()  # stops the workers if we stopped early
+        bar.close()
+        store.close()
+    return n_run, n_failed, n_div
 
 
 def _write_provenance(study: Study, out: Path, specs: Sequence[PlannedRun], argv: list[str] | None) -> None:
