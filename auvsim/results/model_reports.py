@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -91,26 +92,43 @@ def offnominal_figure(off: dict, path: Path) -> None:
 def calibration_report(s: CalibrationStudy) -> str:
     """``report.md`` of the calibration study: parameters, residuals, alternatives, fixed
     lengths, what eq. 13 demands, the off-nominal table."""
-    cfg, cal, cal0, lin = s.config, s.cal, s.equal_weight, s.lin
-    SPEED, target, feats_mj, default_feats = cfg.speed_mps, s.target, s.features_mujoco, s.baseline_features
-    sizing, need, have, off, A13 = s.sizing, s.need, s.have, s.offnominal, s.target_A
-    alternatives, by_length, an_err = s.alternatives, s.by_length, s.analytic_vs_mujoco
-    mujoco_vs_eq13 = mismatch(lin.A, lin.B, s.target_A, s.target_B)["rms"]
-    baseline_vs_eq13 = mismatch(s.baseline_A, s.baseline_B, s.target_A, s.target_B)["rms"]
     L = ["# Calibration of the vehicle against eq. 13", ""]
-    L.append(f"Fit at U = {SPEED} m/s (closed-form linearisation, then confirmed in MuJoCo): bounded "
-             f"least squares over the physical parameters below of (i) log-ratios (symlog, floor 10 %) of "
-             f"the 8 physical entries of (A, B), each weighted by its dynamical share of its row in "
-             f"eq. 13's own pulse response (weights^2 = " + ", ".join(f"{w * w:.3f}" for w in cal.weights[:8]) +
-             f"), (ii) log-ratios of the 3 characteristic-polynomial coefficients (the poles; total "
-             f"weight {cal.pole_weight:g}), (iii) complex log-ratios of theta/delta and z/delta at "
-             f"0.2, 0.5, 1, 2, 5 rad/s (total weight {cal.io_weight:g}); {cal.fit.starts} starts "
-             f"(seed {cfg.seed}). Alternatives with other weights are listed below.")
+    L += _fit_description(s)
+    L += _parameters_section(s)
+    L += _residuals_section(s)
+    L += _alternatives_section(s)
+    L += _demands_section(s)
+    if s.offnominal is not None:
+        L += _offnominal_section(s.offnominal)
     L.append("")
-    L.append("## Parameters")
-    L.append("")
-    L.append("| parameter | lower | upper | fit | at bound | equal-weight fit | why these bounds |")
-    L.append("|---|---|---|---|---|---|---|")
+    L.append("![fit](fit.png)")
+    return "\n".join(L) + "\n"
+
+
+def _pole_list(pairs: Iterable[Sequence[float]]) -> str:
+    """Poles as ``re+imj`` separated by commas (``pairs``: (real, imaginary) of each, 1/s)."""
+    return ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in pairs)
+
+
+def _fit_description(s: CalibrationStudy) -> list[str]:
+    """The paragraph saying what the fit minimises."""
+    cfg, cal = s.config, s.cal
+    return [f"Fit at U = {cfg.speed_mps} m/s (closed-form linearisation, then confirmed in MuJoCo): bounded "
+            f"least squares over the physical parameters below of (i) log-ratios (symlog, floor 10 %) of "
+            f"the 8 physical entries of (A, B), each weighted by its dynamical share of its row in "
+            f"eq. 13's own pulse response (weights^2 = " + ", ".join(f"{w * w:.3f}" for w in cal.weights[:8]) +
+            f"), (ii) log-ratios of the 3 characteristic-polynomial coefficients (the poles; total "
+            f"weight {cal.pole_weight:g}), (iii) complex log-ratios of theta/delta and z/delta at "
+            f"0.2, 0.5, 1, 2, 5 rad/s (total weight {cal.io_weight:g}); {cal.fit.starts} starts "
+            f"(seed {cfg.seed}). Alternatives with other weights are listed below.", ""]
+
+
+def _parameters_section(s: CalibrationStudy) -> list[str]:
+    """## Parameters: each fitted parameter with its bounds and fit, the fixed ones, the design."""
+    cal, cal0, sizing = s.cal, s.equal_weight, s.sizing
+    L = ["## Parameters", "",
+         "| parameter | lower | upper | fit | at bound | equal-weight fit | why these bounds |",
+         "|---|---|---|---|---|---|---|"]
     for p in CALIBRATION_PARAMETERS:
         L.append(f"| {p.name} ({p.unit}) | {p.lower:g} | {p.upper:g} | {cal.fit.values[p.name]:.4g} | "
                  f"{cal.fit.at_bound[p.name] or '-'} | {cal0.fit.values[p.name]:.4g} | {p.why} |")
@@ -125,26 +143,35 @@ def calibration_report(s: CalibrationStudy) -> str:
              f"at x = {d.hinge_x_m:.3f} m; thruster range 0-{round(sizing['thrust_max_N'], -1):g} N, "
              f"servo x{sizing['servo_scale']:.3g} (kp, kv, armature).")
     L.append("")
-    L.append("## Residual per feature (U = 5 m/s)")
-    L.append("")
-    L.append("| feature | eq. 13 | fit (analytic) | MuJoCo (calibrated) | ratio MuJoCo / eq. 13 | "
-             "log-ratio residual | equal-weight fit | REMUS baseline |")
-    L.append("|---|---|---|---|---|---|---|---|")
+    return L
+
+
+def _residuals_section(s: CalibrationStudy) -> list[str]:
+    """## Residual per feature, the costs, the poles, the closed form against MuJoCo and the
+    frequency response of the fit."""
+    cal, cal0, lin, target, feats_mj = s.cal, s.equal_weight, s.lin, s.target, s.features_mujoco
+    mujoco_vs_eq13 = mismatch(lin.A, lin.B, s.target_A, s.target_B)["rms"]
+    baseline_vs_eq13 = mismatch(s.baseline_A, s.baseline_B, s.target_A, s.target_B)["rms"]
+    L = ["## Residual per feature (U = 5 m/s)", "",
+         "| feature | eq. 13 | fit (analytic) | MuJoCo (calibrated) | ratio MuJoCo / eq. 13 | "
+         "log-ratio residual | equal-weight fit | REMUS baseline |",
+         "|---|---|---|---|---|---|---|---|"]
     for i, n in enumerate(FEATURE_NAMES):
         L.append(f"| {n} | {target[i]:.4g} | {cal.fit.entries_fit[i]:.4g} | {feats_mj[i]:.4g} | "
                  f"{feats_mj[i] / target[i]:.3g} | {cal.fit.residuals[i]:+.3f} | "
-                 f"{cal0.fit.entries_fit[i]:.4g} | {default_feats[i]:.4g} |")
+                 f"{cal0.fit.entries_fit[i]:.4g} | {s.baseline_features[i]:.4g} |")
     L.append("")
     L.append(f"Cost 0.5 sum r^2: default fit {cal.fit.cost:.3f}, equal-weight fit {cal0.fit.cost:.3f} "
              f"(its own measure), RMS log-ratio mismatch of the calibrated MuJoCo vehicle "
              f"{mujoco_vs_eq13:.3f} vs {baseline_vs_eq13:.3f} for the "
              f"REMUS-100 baseline.")
     L.append("")
-    L.append("Poles (1/s): eq. 13 " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(A13)) +
-             "; calibrated MuJoCo " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(lin.A)) +
-             "; equal-weight fit " + ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(cal0.A)) + ".")
+    L.append("Poles (1/s): eq. 13 " + _pole_list(poles(s.target_A)) +
+             "; calibrated MuJoCo " + _pole_list(poles(lin.A)) +
+             "; equal-weight fit " + _pole_list(poles(cal0.A)) + ".")
     L.append("")
-    L.append(f"Closed form vs MuJoCo linearisation of the written model: max relative difference {an_err:.2e}. "
+    L.append(f"Closed form vs MuJoCo linearisation of the written model: max relative difference "
+             f"{s.analytic_vs_mujoco:.2e}. "
              f"Trim: plane {lin.trim.delta_rad:.3g} rad, pitch {lin.trim.pitch_rad:.3g} rad, thrust "
              f"{lin.trim.thrust_N:.4g} N.")
     L.append("")
@@ -156,75 +183,80 @@ def calibration_report(s: CalibrationStudy) -> str:
                                       for g, p in zip(cal.io_log_ratio[1].real, cal.io_log_ratio[1].imag, strict=False))
              + ".")
     L.append("")
-    L.append("## Other weightings")
-    L.append("")
-    L.append("| weighting | L (m) | D (m) | plane span/D | B[q] ratio "
-             "| theta/delta gain ln-ratio (0.2..5 rad/s) | poles |")
-    L.append("|---|---|---|---|---|---|---|")
-    for name, c in {**alternatives, "default (this calibration)": cal}.items():
+    return L
+
+
+def _alternatives_section(s: CalibrationStudy) -> list[str]:
+    """## Other weightings and ## Best fit at fixed length."""
+    target = s.target
+    L = ["## Other weightings", "",
+         "| weighting | L (m) | D (m) | plane span/D | B[q] ratio "
+         "| theta/delta gain ln-ratio (0.2..5 rad/s) | poles |",
+         "|---|---|---|---|---|---|---|"]
+    for name, c in {**s.alternatives, "default (this calibration)": s.cal}.items():
         L.append(f"| {name} | {c.design.length_m:.3g} | {c.design.diameter_m:.3g} | "
                  f"{2 * c.design.plane_semispan_m / c.design.diameter_m:.2g} | "
                  f"{c.fit.entries_fit[7] / target[7]:.3g} | " +
                  ", ".join(f"{g:+.2f}" for g in c.io_log_ratio[0].real) + " | " +
-                 ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in poles(c.A)) + " |")
-    L.append("")
-    L.append("## Best fit at fixed length")
-    L.append("")
-    L.append("| L (m) | cost | parameters at a bound | poles |")
-    L.append("|---|---|---|---|")
-    for r in by_length:
+                 _pole_list(poles(c.A)) + " |")
+    L += ["", "## Best fit at fixed length", "",
+          "| L (m) | cost | parameters at a bound | poles |",
+          "|---|---|---|---|"]
+    for r in s.by_length:
         ab = ", ".join(f"{k} ({v})" for k, v in r["at_bound"].items() if v) or "-"
-        L.append(f"| {r['length_m']:g} | {r['cost']:.3f} | {ab} | " +
-                 ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in r["poles"]) + " |")
+        L.append(f"| {r['length_m']:g} | {r['cost']:.3f} | {ab} | " + _pole_list(r["poles"]) + " |")
     L.append("")
-    L.append("## What eq. 13 demands of this vehicle")
-    L.append("")
-    L.append("Force derivatives eq. 13 implies for the calibrated vehicle's mass matrix "
-             "(F = M [A; B] rows w, q; dimensional, Z in N per unit state, M in N m):")
-    L.append("")
-    L.append("| derivative | eq. 13 needs | vehicle has |")
-    L.append("|---|---|---|")
+    return L
+
+
+def _demands_section(s: CalibrationStudy) -> list[str]:
+    """## What eq. 13 demands of this vehicle: the force derivatives it needs against those
+    the vehicle has, and the ratios it implies."""
+    need, have = s.need, s.have
+    L = ["## What eq. 13 demands of this vehicle", "",
+         "Force derivatives eq. 13 implies for the calibrated vehicle's mass matrix "
+         "(F = M [A; B] rows w, q; dimensional, Z in N per unit state, M in N m):", "",
+         "| derivative | eq. 13 needs | vehicle has |",
+         "|---|---|---|"]
     for k in need:
         L.append(f"| {k} | {need[k]:.4g} | {have[k]:.4g} |")
     L.append("")
     for name, demand in s.demands.items():
         L.append(f"- {name}: " + ", ".join(f"{a} {b:.4g}" for a, b in demand.items()))
-    if off is not None:
-        L.append("")
-        L.append("## Off-nominal mismatch of the calibrated MuJoCo vehicle")
-        L.append("")
-        L.append("RMS log-ratio over the 11 features (0 = eq. 13 exactly; 0.69 = a factor 2 on average).")
-        L.append("")
-        L.append("Columns: RMS log-ratio over the 11 features; RMS ln gain ratio and RMS phase error of "
-                 "theta/delta and z/delta over 0.2-5 rad/s; against eq. 13 as printed (U = 5 m/s) and, "
-                 "for the speed sweep, against eq. 13 carried to U by eq. 5.")
-        L.append("")
-        L.append("| operating point | features vs eq. 13 | gain vs eq. 13 | phase (deg) vs eq. 13 | "
-                 "features vs eq. 13 at U | gain vs eq. 13 at U | poles (1/s) |")
-        L.append("|---|---|---|---|---|---|---|")
+    return L
 
-        def row(label, r, r_u=None):
-            m_ = r["vs_eq13"]
-            cells = [f"{m_['rms']:.3f}", f"{m_['io_rms_gain']:.3f}", f"{m_['io_rms_phase_deg']:.1f}"]
-            cells += ([f"{r_u['rms']:.3f}", f"{r_u['io_rms_gain']:.3f}"] if r_u else ["", ""])
-            return (f"| {label} | " + " | ".join(cells) + " | " +
-                    ", ".join(f"{a:.3g}{b:+.3g}j" for a, b in r["poles"]) + " |")
 
-        for r in off["speed"]:
-            L.append(row(f"U = {r['speed_mps']:g} m/s", r, r["vs_eq13_at_U"]))
-        for r in off["pitch"]:
-            L.append(row(f"pitch {r['pitch_deg']:+g} deg", r))
-        for r in off["buoyancy"]:
-            if "error" in r:
-                L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W "
-                         f"| no trim: {r['error']} | | | | | |")
-            else:
-                L.append(row(f"net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W", r))
-        L.append("")
-        L.append("![off-nominal](offnominal.png)")
+def _offnominal_section(off: dict) -> list[str]:
+    """## Off-nominal mismatch: one row per operating point of the speed, pitch and buoyancy sweeps."""
+    L = ["", "## Off-nominal mismatch of the calibrated MuJoCo vehicle", "",
+         "RMS log-ratio over the 11 features (0 = eq. 13 exactly; 0.69 = a factor 2 on average).", "",
+         "Columns: RMS log-ratio over the 11 features; RMS ln gain ratio and RMS phase error of "
+         "theta/delta and z/delta over 0.2-5 rad/s; against eq. 13 as printed (U = 5 m/s) and, "
+         "for the speed sweep, against eq. 13 carried to U by eq. 5.", "",
+         "| operating point | features vs eq. 13 | gain vs eq. 13 | phase (deg) vs eq. 13 | "
+         "features vs eq. 13 at U | gain vs eq. 13 at U | poles (1/s) |",
+         "|---|---|---|---|---|---|---|"]
+    for r in off["speed"]:
+        L.append(_offnominal_row(f"U = {r['speed_mps']:g} m/s", r, r["vs_eq13_at_U"]))
+    for r in off["pitch"]:
+        L.append(_offnominal_row(f"pitch {r['pitch_deg']:+g} deg", r))
+    for r in off["buoyancy"]:
+        if "error" in r:
+            L.append(f"| net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W "
+                     f"| no trim: {r['error']} | | | | | |")
+        else:
+            L.append(_offnominal_row(f"net buoyancy {100 * r['net_buoyancy_over_weight']:+g} % W", r))
     L.append("")
-    L.append("![fit](fit.png)")
-    return "\n".join(L) + "\n"
+    L.append("![off-nominal](offnominal.png)")
+    return L
+
+
+def _offnominal_row(label: str, r: dict, r_u: dict | None = None) -> str:
+    """One row of the off-nominal table (``r_u``: the comparison with eq. 13 carried to U)."""
+    m_ = r["vs_eq13"]
+    cells = [f"{m_['rms']:.3f}", f"{m_['io_rms_gain']:.3f}", f"{m_['io_rms_phase_deg']:.1f}"]
+    cells += ([f"{r_u['rms']:.3f}", f"{r_u['io_rms_gain']:.3f}"] if r_u else ["", ""])
+    return f"| {label} | " + " | ".join(cells) + " | " + _pole_list(r["poles"]) + " |"
 
 
 def write_calibration_study(s: CalibrationStudy, out: Path) -> None:
