@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -56,28 +57,9 @@ def paper_figures(runs: Mapping[str, RunResult], out_dir: Path | str, bounds: Bo
     paths = []
     for stem, fig_no, title, ylabel in FIGURES:
         fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
-        for i, (label, res) in enumerate(runs.items()):
-            s = res.signals
-            color = f"C{i}"
-            if stem == "fig05_noise":
-                if i > 0:
-                    continue  # every run of one scenario sees the same noise realisation
-                ax.plot(s["t"], s["depth_meas_m"] - s["depth_m"], color=color, lw=0.8, label=label)
-            elif stem == "fig06_depth":
-                ax.plot(s["t"], s["depth_m"], color=color, lw=1.6, label=f"z, {label}")
-                if i == 0:
-                    ax.plot(s["t"], s["reference_depth_m"], "k--", lw=1.2, label="r")
-            else:
-                ax.plot(s["t"], s[_SIGNAL[stem]], color=color, lw=1.4, label=label)
+        _plot_runs(ax, stem, runs)
         if bounds is not None and stem in _LIMIT:
-            key, field = _LIMIT[stem]
-            limit = getattr(bounds, field)
-            if limit is not None:
-                kind = (bound_kinds or {}).get(key, "")
-                style = {"hard": ("0.2", "--"), "soft": ("0.5", ":")}.get(kind, ("0.5", ":"))
-                for sign in (-1, 1):
-                    ax.axhline(sign * limit, color=style[0], ls=style[1], lw=1.0,
-                               label=f"{kind + ' ' if kind else ''}bound \u00b1{limit:g}" if sign > 0 else None)
+            _draw_bound(ax, stem, bounds, bound_kinds or {})
         if stem == "fig06_depth":
             ax.invert_yaxis()  # depth positive down, drawn downward
         ax.set_title(f"{fig_no}: {title}")
@@ -91,6 +73,37 @@ def paper_figures(runs: Mapping[str, RunResult], out_dir: Path | str, bounds: Bo
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _plot_runs(ax: Any, stem: str, runs: Mapping[str, RunResult]) -> None:
+    """The signal of figure ``stem`` for each labelled run (the noise of the first only; the
+    reference with the first run's depth)."""
+    for i, (label, res) in enumerate(runs.items()):
+        s = res.signals
+        color = f"C{i}"
+        if stem == "fig05_noise":
+            if i > 0:
+                continue  # every run of one scenario sees the same noise realisation
+            ax.plot(s["t"], s["depth_meas_m"] - s["depth_m"], color=color, lw=0.8, label=label)
+        elif stem == "fig06_depth":
+            ax.plot(s["t"], s["depth_m"], color=color, lw=1.6, label=f"z, {label}")
+            if i == 0:
+                ax.plot(s["t"], s["reference_depth_m"], "k--", lw=1.2, label="r")
+        else:
+            ax.plot(s["t"], s[_SIGNAL[stem]], color=color, lw=1.4, label=label)
+
+
+def _draw_bound(ax: Any, stem: str, bounds: Bounds, bound_kinds: Mapping[str, str]) -> None:
+    """The symmetric bound figure ``stem`` shows (none when unset), labelled hard or soft."""
+    key, field = _LIMIT[stem]
+    limit = getattr(bounds, field)
+    if limit is None:
+        return
+    kind = bound_kinds.get(key, "")
+    style = {"hard": ("0.2", "--"), "soft": ("0.5", ":")}.get(kind, ("0.5", ":"))
+    for sign in (-1, 1):
+        ax.axhline(sign * limit, color=style[0], ls=style[1], lw=1.0,
+                   label=f"{kind + ' ' if kind else ''}bound \u00b1{limit:g}" if sign > 0 else None)
 
 
 def prediction_figure(res: RunResult, out_dir: Path | str, horizons: tuple[int, ...] = (1, 10)) -> Path:
