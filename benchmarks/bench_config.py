@@ -31,15 +31,15 @@ import timeit
 import tomllib
 from pathlib import Path
 
+from auvsim.config.scenario import Scenario, scenario_from_mapping
+from auvsim.plant.vehicle import VehicleVariant
+from mpc.config import MPCConfig
+from mpc.pid import PIDConfig
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _rows(repeats: int, number: int) -> dict[str, float]:
-    from auvsim.config.scenario import Scenario, scenario_from_mapping
-    from auvsim.plant.vehicle import VehicleVariant
-    from mpc.config import MPCConfig
-    from mpc.pid import PIDConfig
-
     controller = tomllib.loads((ROOT / "experiments" / "configs" / "controller.toml").read_text())
     table = {**controller["mpc"], **controller.get("constraints", {})}
     scenario = tomllib.loads((ROOT / "experiments" / "configs" / "depth_change.toml").read_text())

@@ -50,7 +50,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import daqp
 import numpy as np
+import osqp
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run from a checkout without installing
@@ -188,8 +190,6 @@ def main(argv: list[str] | None = None) -> int:
           f"{d['step_us_p99']:.1f} us (target <= 100): {'meets' if verdict else 'MISSES'} the targets "
           f"on this machine (load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)")
     if args.out is not None:
-        import daqp
-        import osqp
         meta = {"python": sys.version.split()[0], "numpy": np.__version__,
                 "osqp": getattr(osqp, "__version__", "?"), "daqp": getattr(daqp, "__version__", "?"),
                 "machine": platform.machine(), "processor": platform.processor(),

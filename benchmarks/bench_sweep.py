@@ -29,6 +29,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -37,10 +38,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import distributed
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from auvsim.paths import STUDY_CONFIG_DIR  # noqa: E402
+from auvsim.config.scenario import PLANT_KINDS  # noqa: E402
+from auvsim.study import load_records, load_study, run_sweep, write_outputs  # noqa: E402
+from auvsim.study.execute import DaskExecutor, RunContext  # noqa: E402
+from auvsim.study.version import current_version  # noqa: E402
 
 BASE = STUDY_CONFIG_DIR / "scenario_default_vehicle.toml"
 MC_STUDY = STUDY_CONFIG_DIR / "monte_carlo.toml"
@@ -71,8 +77,6 @@ record_runs = 0
 
 
 def throughput(plant: str, runs: int, workers: int, batch: int, duration: float = 60.0) -> dict:
-    from auvsim.study import load_records, load_study, run_sweep
-
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         study = load_study(_bias_study(Path(tmp), plant, runs, duration, ["mpc", "pid"]))
         t0 = time.perf_counter()
@@ -96,12 +100,6 @@ def throughput(plant: str, runs: int, workers: int, batch: int, duration: float 
 
 def dask_overhead(runs: int, batches: list[int], workers: int) -> list[dict]:
     """Dask's cost per run: the executor alone (no store, no provenance) on a local cluster."""
-    import distributed
-
-    from auvsim.study import load_study
-    from auvsim.study.execute import DaskExecutor, RunContext
-    from auvsim.study.version import current_version
-
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_dask_") as tmp, \
             distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -132,10 +130,6 @@ def dask_overhead(runs: int, batches: list[int], workers: int) -> list[dict]:
 
 
 def planning(runs: int) -> dict:
-    import importlib.util
-
-    from auvsim.study import load_study
-
     side = int(round((runs / 2) ** 0.5))
     text_grid = (f'"sensors.depth.bias" = [{", ".join(f"{0.0001 * i:.4f}" for i in range(side))}]\n'
                  f'"plant.drag_scale" = [{", ".join(f"{1 + 0.001 * i:.3f}" for i in range(side))}]\n')
@@ -191,8 +185,6 @@ def planning(runs: int) -> dict:
 
 
 def monte_carlo(runs: int, workers: int) -> dict:
-    from auvsim.study import load_study, run_sweep, write_outputs
-
     text = MC_STUDY.read_text()
     samples = max(1, runs // 2)
     text = text.replace('samples = 32                # base draws N (a power of 2)', f"samples = {samples}")
@@ -219,8 +211,6 @@ def monte_carlo(runs: int, workers: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.config.scenario import PLANT_KINDS
-
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("what", choices=("throughput", "dask", "plan", "monte-carlo", "all"))
     ap.add_argument("--plant", default=None, choices=PLANT_KINDS)

@@ -32,12 +32,11 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 
-import mujoco  # noqa: E402
-
-from auvsim.plant.hydrodynamics import active  # noqa: E402
-from auvsim.plant.vehicle import Vehicle, VehicleVariant  # noqa: E402
-from auvsim.plant.vehicles import HydroModelKind, vehicle_names  # noqa: E402
+from auvsim.plant.hydrodynamics import active
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
+from auvsim.plant.vehicles import HydroModelKind, vehicle_names
 
 #: Nominal speed of each shipped vehicle, m/s (REMUS 100: Prestero's 1.5 m/s).
 _SPEEDS = {"remus100": 1.5}

@@ -21,8 +21,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-
-from auvsim.paths import CONFIG_DIR  # noqa: E402
+from auvsim.paths import CONFIG_DIR
+from auvsim.cli import ArgumentParser
+from auvsim.config.script_config import load_script_config
+from auvsim.plant.calibration.study import CalibrationStudyConfig, run_calibration_study
+from auvsim.results.model_reports import write_calibration_study
+from auvsim.results.provenance import write_provenance
 
 DEFAULT_CONFIG = CONFIG_DIR / "calibrate_vehicle.toml"
 
@@ -32,8 +36,6 @@ OPTION_KEYS = {"--starts": "starts", "--seed": "seed", "--pole-weight": "pole_we
 
 
 def _parse(argv: list[str] | None):
-    from auvsim.cli import ArgumentParser
-
     p = ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="settings TOML (default: %(default)s)")
@@ -49,10 +51,6 @@ def _parse(argv: list[str] | None):
 
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
-    from auvsim.config.script_config import load_script_config
-    from auvsim.plant.calibration.study import CalibrationStudyConfig, run_calibration_study
-    from auvsim.results.provenance import write_provenance
-    from auvsim.results.model_reports import write_calibration_study
 
     options = {"--starts": args.starts, "--seed": args.seed, "--pole-weight": args.pole_weight,
                "--io-weight": args.io_weight, "--skip-offnominal": args.skip_offnominal}

@@ -22,8 +22,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-
-from auvsim.paths import CONFIG_DIR  # noqa: E402
+from auvsim.paths import CONFIG_DIR
+from auvsim.cli import ArgumentParser
+from auvsim.config.script_config import load_script_config
+from auvsim.plant.linearization_study import ComparisonConfig, compare_with_eq13, load_vehicle, provenance_record
+from auvsim.results.model_reports import write_comparison
+from auvsim.results.provenance import write_provenance
 
 DEFAULT_CONFIG = CONFIG_DIR / "compare_linearization.toml"
 
@@ -33,8 +37,6 @@ OPTION_KEYS = {"--speed": "speed_mps", "--depth": "depth_m", "--vehicle": "vehic
 
 
 def _parse(argv: list[str] | None):
-    from auvsim.cli import ArgumentParser
-
     p = ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="settings TOML (default: %(default)s)")
@@ -50,10 +52,6 @@ def _parse(argv: list[str] | None):
 
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
-    from auvsim.config.script_config import load_script_config
-    from auvsim.plant.linearization_study import ComparisonConfig, compare_with_eq13, load_vehicle, provenance_record
-    from auvsim.results.provenance import write_provenance
-    from auvsim.results.model_reports import write_comparison
 
     options = {"--speed": args.speed, "--depth": args.depth, "--vehicle": args.vehicle, "--scene": args.scene,
                "--step-rad": args.step_rad, "--step-duration": args.step_duration}

@@ -16,10 +16,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from auvsim.cli import ArgumentParser, ExitCode, InputError, add_common_args, script_main
+from auvsim.results.metrics import Bounds, run_metrics
+from auvsim.results.recording import Recorder
+from auvsim.results.run_folder import RunFolder, RunStatus, config_text, jsonable, summary_table, write_json
+from auvsim.results.runs import compare_figures, load_run
+
 
 def build_parser() -> argparse.ArgumentParser:
-    from auvsim.cli import ArgumentParser, add_common_args
-
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path, help="run folders (the first is the reference)")
     ap.add_argument("--out", required=True, type=Path, help="folder to create")
@@ -30,19 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.cli import script_main
-
     return script_main(build_parser, run, argv)
 
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
-    from auvsim.cli import ExitCode, InputError
-    from auvsim.results.run_folder import (RunFolder, RunStatus, config_text, jsonable, summary_table,
-                                           write_json)
-    from auvsim.results.metrics import Bounds, run_metrics
-    from auvsim.results.recording import Recorder
-    from auvsim.results.runs import compare_figures, load_run
-
     RunFolder.check(args.out, args.force)
     loaded = [load_run(p) for p in args.runs]
     results, metrics = {}, {}

@@ -35,8 +35,24 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-
-from auvsim.paths import CONFIG_DIR  # noqa: E402
+from auvsim.paths import CONFIG_DIR
+from auvsim.cli import (
+    ArgumentParser, ExitCode, RunFailed, StopRequest, add_common_args, positive_float, reading_inputs, script_main,
+)
+from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS
+from auvsim.results.metrics import run_metrics
+from auvsim.results.plots import overlay_depth, paper_figures, prediction_figure
+from auvsim.results.recording import Recorder, add_rerun_args, live_sink_from_args, track_exaggeration_of
+from auvsim.results.run_folder import (
+    RunFolder, RunStatus, config_record, config_text, run_status, save_arrays, summary_table, truncate_result,
+    write_json,
+)
+from auvsim.sim.factories import (
+    apply_options, build_controller, build_plant, check_duration, controller_bounds_of, load_run_scenario,
+    vehicle_drawing,
+)
+from auvsim.sim.pictures import vehicle_picture
+from auvsim.sim.streaming import fly
 
 DEFAULT_SCENARIO = CONFIG_DIR / "depth_change.toml"
 #: entity root of the comparison run on the eq. 13 plant (sorts after the main run's "plots")
@@ -54,10 +70,6 @@ SCENARIO_OPTIONS: dict[str, tuple[str, str]] = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line (other options are added here, e.g. by other scripts' parsers)."""
-    from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.config.scenario import CONTROLLER_KINDS, PLANT_KINDS
-    from auvsim.results.recording import add_rerun_args
-
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
     ap.add_argument("--force", action="store_true", help="replace an existing --out when this run completes")
@@ -80,20 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.cli import script_main
-
     return script_main(build_parser, run, argv)
 
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
-    from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.results.run_folder import RunFolder, RunStatus, config_record, config_text, run_status
-    from auvsim.sim.factories import (apply_options, build_controller, build_plant, check_duration,
-                                      controller_bounds_of, load_run_scenario, vehicle_drawing)
-    from auvsim.sim.streaming import fly
-    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
-    from auvsim.sim.pictures import vehicle_picture
-
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     stop = StopRequest()
     with stop.installed():
@@ -186,9 +188,6 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
 def _write_outputs(results: dict[str, Any], out: Path, plant: str, kind: str, status: Any, bounds: Any,
                    scenario: Any, seed: int, controller: Any) -> str:
     """metrics.json, arrays.npz and the PNGs of whatever ran; returns the printed summary."""
-    from auvsim.results.run_folder import save_arrays, truncate_result, write_json
-    from auvsim.results.metrics import run_metrics
-
     main = results.get("")
     if main is None:
         return ""
@@ -216,9 +215,6 @@ def _keep_partial(results: dict[str, Any], exc: BaseException, comparison: str) 
 
 
 def _figures(main: Any, ref: Any, plant_name: str, out: Path, bounds: Any) -> None:
-    from auvsim.results.run_folder import truncate_result
-    from auvsim.results.plots import overlay_depth, paper_figures, prediction_figure
-
     runs = {f"{plant_name} plant": main}
     if ref is not None:
         runs["eq. 13 plant"] = truncate_result(ref, main.n_samples) if main.error else ref
@@ -238,8 +234,6 @@ def _about(scenario: Any, plant: str, kind: str, seed: int) -> str:
 
 
 def _summary(metrics: dict, kind: str, plant: str, scenario: Any, seed: int, bounds: Any, controller: Any) -> str:
-    from auvsim.results.run_folder import summary_table
-
     m = metrics["metrics"]
     cols = {f"{plant} plant": m}
     if "paper_plant_metrics" in metrics:

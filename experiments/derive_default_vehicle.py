@@ -15,17 +15,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
-from auvsim.paths import CONFIG_DIR  # noqa: E402
+from auvsim.paths import CONFIG_DIR
+from auvsim.cli import ArgumentParser
+from auvsim.config.script_config import load_script_config
+from auvsim.plant.eq13_design import DerivationConfig, derivation_report, derive_default_vehicle
 
 DEFAULT_CONFIG = CONFIG_DIR / "derive_default_vehicle.toml"
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.cli import ArgumentParser
-    from auvsim.config.script_config import load_script_config
-    from auvsim.plant.eq13_design import DerivationConfig, derivation_report, derive_default_vehicle
-
     ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="settings TOML (default: %(default)s)")
     ap.add_argument("--speed", type=float, default=None, help="U, m/s")

@@ -31,6 +31,11 @@ import sys
 import warnings
 from pathlib import Path
 
+from auvsim.study import StudyError, SweepError, VersionMismatch, load_study
+from auvsim.study.plan import DEFAULT_MAX_RUNS
+from auvsim.study.store import StoreError
+from auvsim.study.sweep import dry_run_text, run_sweep, sigterm_as_interrupt, write_outputs
+
 
 def _int_at_least(lo: int):
     def parse(text: str) -> int:
@@ -82,10 +87,6 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     warnings.showwarning = _show_warning
-    from auvsim.study import StudyError, SweepError, VersionMismatch, load_study
-    from auvsim.study.plan import DEFAULT_MAX_RUNS
-    from auvsim.study.store import StoreError
-    from auvsim.study.sweep import dry_run_text, run_sweep, sigterm_as_interrupt, write_outputs
 
     sigterm_as_interrupt()
     cmd = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]

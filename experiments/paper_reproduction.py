@@ -19,8 +19,24 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 
-from auvsim.paths import CONFIG_DIR  # noqa: E402
+from auvsim.paths import CONFIG_DIR
+from auvsim.cli import (
+    ArgumentParser, ExitCode, RunFailed, StopRequest, add_common_args, positive_float, reading_inputs, script_main,
+)
+from auvsim.config.scenario import load_scenario
+from auvsim.results.metrics import run_metrics
+from auvsim.results.plots import paper_figures, prediction_figure
+from auvsim.results.recording import Recorder, add_rerun_args, live_sink_from_args, track_exaggeration_of
+from auvsim.results.run_folder import (
+    RunFolder, RunStatus, config_record, config_text, run_status, save_arrays, summary_table, write_json,
+)
+from auvsim.sim.factories import (
+    apply_options, build_controller, check_duration, controller_bounds, controller_config, paper_plant,
+    vehicle_drawing,
+)
+from auvsim.sim.streaming import fly
 
 DEFAULT_SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
@@ -34,8 +50,6 @@ VARIANTS: dict[str, tuple[str, str]] = {
 def bound_kinds(cfg) -> dict[str, str]:
     """"hard" or "soft" for the plane, plane-rate and pitch bounds of an MPCConfig (an ECR
     of 0 on both sides = hard; pitch is output 1 of (z, theta))."""
-    import numpy as np
-
     def kind(lo: str, hi: str, j: int | None = None) -> str:
         e = np.concatenate([np.ravel(np.atleast_2d(getattr(cfg, n))[..., j] if j is not None
                                      else getattr(cfg, n)) for n in (lo, hi)])
@@ -55,8 +69,6 @@ def bound_chatter(constrained, unconstrained, theta_bound: float, t_from: float 
     total variation sum |delta(k+1) - delta(k)| of the plane command (rad); ratios are
     constrained over unconstrained (the criterion: both <= 1.5).
     """
-    import numpy as np
-
     t, th = constrained.signals["t"], constrained.signals["pitch_rad"]
     idx = np.flatnonzero((t >= t_from) & (np.abs(th) >= (1.0 - margin) * theta_bound))
     out: dict = {"window_s": None, "n_samples": int(idx.size)}
@@ -76,9 +88,6 @@ def bound_chatter(constrained, unconstrained, theta_bound: float, t_from: float 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from auvsim.cli import ArgumentParser, add_common_args, positive_float
-    from auvsim.results.recording import add_rerun_args
-
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="run folder to create")
     ap.add_argument("--force", action="store_true", help="replace an existing --out when this run completes")
@@ -96,23 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.cli import script_main
-
     return script_main(build_parser, run, argv)
 
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
-    from auvsim.cli import ExitCode, RunFailed, StopRequest, reading_inputs
-    from auvsim.results.run_folder import (RunFolder, RunStatus, config_record, config_text, run_status,
-                                           save_arrays, summary_table, write_json)
-    from auvsim.sim.factories import (apply_options, build_controller, check_duration, controller_bounds,
-                                      controller_config, paper_plant, vehicle_drawing)
-    from auvsim.sim.streaming import fly
-    from auvsim.results.metrics import run_metrics
-    from auvsim.results.plots import paper_figures, prediction_figure
-    from auvsim.results.recording import Recorder, live_sink_from_args, track_exaggeration_of
-    from auvsim.config.scenario import load_scenario
-
     text_out = sys.stderr if args.stdout else sys.stdout  # --stdout: stdout carries the Rerun stream
     RunFolder.check(args.out, args.force)
     with reading_inputs():

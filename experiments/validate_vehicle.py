@@ -18,10 +18,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from auvsim.plant.checks.validation_report import validate_vehicle, write_validation
+from auvsim.plant.vehicles import vehicle_names
+from auvsim.results.provenance import write_provenance
+
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
-    from auvsim.plant.vehicles import vehicle_names
-
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--vehicle", required=True, help=f"vehicle name ({', '.join(vehicle_names())})")
     p.add_argument("--out", required=True, help="output folder")
@@ -33,8 +35,6 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     a = _parse(argv)
-    from auvsim.results.provenance import write_provenance
-    from auvsim.plant.checks.validation_report import validate_vehicle, write_validation
 
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

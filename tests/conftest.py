@@ -13,7 +13,8 @@ from types import ModuleType
 
 import pytest
 
-from auvsim.paths import EXPERIMENTS_DIR  # noqa: E402
+from auvsim.paths import EXPERIMENTS_DIR
+from auvsim.plant.vehicle import Vehicle, VehicleDiverged
 
 
 def load_experiment(name: str, module_name: str | None = None) -> ModuleType:
@@ -69,8 +70,6 @@ def diverging_vehicle(monkeypatch: pytest.MonkeyPatch) -> float:
     ``DIVERGE_AT_S``: a fault injected at the vehicle's own divergence check, so that the run
     folder's diverged path is tested independently of which physical input would blow up a
     given vehicle model (a real free surface no longer lets an upwelling throw it out)."""
-    from auvsim.plant.vehicle import Vehicle, VehicleDiverged
-
     step = Vehicle.step
 
     def diverging_step(self: Vehicle, n: int = 1) -> None:

@@ -8,19 +8,24 @@ synthetic target (round trip).
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
+import mujoco
+import numpy as np
+import pytest
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR  # noqa: E402
-from auvsim.plant import frames  # noqa: E402
-from auvsim.plant.calibration import (  # noqa: E402
+from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR
+from auvsim.plant import frames
+from auvsim.plant.calibration import (
+    CALIBRATION_PARAMETERS,
     ENTRY_NAMES,
     AUVDesign,
     FitParameter,
     FluidEllipsoid,
+    calibrate,
+    design_from_values,
+    design_spec,
     ellipsoid_derivatives,
     ellipsoid_virtual_inertia,
     entries_of,
@@ -30,6 +35,16 @@ from auvsim.plant.calibration import (  # noqa: E402
     state_space_from_derivatives,
     write_design_scene,
 )
+from auvsim.cli import InputError
+from auvsim.config.scenario import ScenarioError
+from auvsim.config.script_config import load_script_config
+from auvsim.plant.calibration.mjcf_edit import DEFAULT_DESIGN_SOURCE
+from auvsim.plant.calibration.study import CalibrationStudyConfig
+from auvsim.plant.eq13_design import DerivationConfig, derive_default_vehicle, lamb_spheroid_added_mass
+from auvsim.plant.linearization_study import ComparisonConfig
+from auvsim.plant.linearize import linearize_vehicle
+from auvsim.plant.vehicle import Vehicle
+from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
 
 U = 5.0
 
@@ -128,9 +143,6 @@ def test_eq4_inversion_round_trip() -> None:
 
 # ------------------------------------------------------------------ against the vehicle
 def _analytic_vs_mujoco(scene=None) -> float:
-    from auvsim.plant.linearize import linearize_vehicle
-    from auvsim.plant.vehicle import Vehicle
-
     v = Vehicle.load("auv_ellipsoid") if scene is None else Vehicle(scene=scene)
     lin = linearize_vehicle(v, U, 20.0)
     A, B = geometry_from_model(v.model).state_space(U, pitch_rad=lin.trim.pitch_rad)
@@ -216,8 +228,6 @@ def test_calibrate_round_trip_through_the_full_objective() -> None:
     (A, B). (The 10 parameters are not all identifiable from one linear model - e.g. length
     trades against fineness and the plane's size - so the check is on the model, which is
     what the calibration promises; the parameter round trip is the 4-parameter test above.)"""
-    from auvsim.plant.calibration import CALIBRATION_PARAMETERS, calibrate, design_from_values
-
     truth = {"length_m": 2.8, "fineness": 8.0, "k_pitch_over_length": 0.22, "bg_over_diameter": 0.05,
              "plane_chord_over_diameter": 0.4, "plane_span_over_diameter": 0.5, "plane_station": -0.88,
              "plane_cl_alpha": 2.6, "hull_cn_alpha": 1.4, "hull_cd0": 0.25}
@@ -264,8 +274,6 @@ _TEST_DESIGN = dict(length_m=3.0, diameter_m=0.33, k_pitch_over_length=0.2, bg_m
 def test_written_vehicle_file_compiles_to_the_edited_spec(tmp_path) -> None:
     """Round trip: the auv.xml that MjSpec writes compiles to exactly the model of the edited
     spec (every numeric field); a different design does not (the comparison can fail)."""
-    from auvsim.plant.calibration import design_spec
-
     des = AUVDesign(**_TEST_DESIGN)
     write_design_scene(des, tmp_path / "a", thrust_max_N=2000.0, servo_scale=5.0)
     m_file = mujoco.MjModel.from_xml_path(str(tmp_path / "a" / "auv.xml"))
@@ -279,8 +287,6 @@ def test_mjspec_edit_writes_the_design_numbers(tmp_path) -> None:
     """The compiled scene holds the design's numbers (6 significant digits, as the file: relative
     error <= 5e-6) and the
     actuator edits: thruster range, servo kp and kv and hinge armature scaled together."""
-    from auvsim.plant.calibration.mjcf_edit import DEFAULT_DESIGN_SOURCE
-
     des = AUVDesign(**_TEST_DESIGN)
     m0 = mujoco.MjModel.from_xml_path(str(DEFAULT_DESIGN_SOURCE / "scene.xml"))
     m = mujoco.MjModel.from_xml_path(str(write_design_scene(des, tmp_path, thrust_max_N=2000.0, servo_scale=5.0)))
@@ -316,8 +322,6 @@ def test_mjspec_edit_writes_the_design_numbers(tmp_path) -> None:
 def test_lamb_added_mass_matches_mujocos_virtual_inertia() -> None:
     """Lamb's closed form for a prolate spheroid (eq13_design) and MuJoCo's ellipsoid formula
     (Carlson integrals, calibration) are two derivations of the same added mass."""
-    from auvsim.plant.eq13_design import lamb_spheroid_added_mass
-
     for a, b in ((1.8218, 0.151816), (1.0, 0.5), (3.0, 0.2)):
         Xud, Zwd, Mqd = lamb_spheroid_added_mass(a, b, 1025.0)
         mA, IA = ellipsoid_virtual_inertia((a, b, b))
@@ -329,9 +333,6 @@ def test_lamb_added_mass_matches_mujocos_virtual_inertia() -> None:
 def test_derivation_reproduces_the_default_vehicle_files() -> None:
     """The derivation of experiments/derive_default_vehicle.py, run on models/auv, gives the
     numbers those files hold (to the digits written there): the files are its fixed point."""
-    from auvsim.plant.eq13_design import derive_default_vehicle
-    from auvsim.plant.vehicles import load_hydro_model, vehicle_dir
-
     d = derive_default_vehicle(5.0)
     spec = mujoco.MjSpec.from_file(str(vehicle_dir("auv") / "scene.xml"))
     assert spec.body("stern_plane").pos[0] == pytest.approx(d.design.plane_x_m, abs=1e-6)
@@ -343,13 +344,6 @@ def test_derivation_reproduces_the_default_vehicle_files() -> None:
 
 # ------------------------------------------------------------------ the scripts' configuration files
 def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> None:
-    from auvsim.cli import InputError
-    from auvsim.config.script_config import load_script_config
-    from auvsim.plant.eq13_design import DerivationConfig
-    from auvsim.plant.calibration.study import CalibrationStudyConfig
-    from auvsim.plant.linearization_study import ComparisonConfig
-    from auvsim.config.scenario import ScenarioError
-
     configs = CONFIG_DIR
     cal = load_script_config(CalibrationStudyConfig, configs / "calibrate_vehicle.toml",
                              {"--starts": 3, "--skip-offnominal": False},
@@ -376,9 +370,6 @@ def test_script_configs_load_and_errors_name_file_key_and_option(tmp_path) -> No
 
 def test_scripts_refuse_bad_options_in_one_line_before_any_work(tmp_path) -> None:
     """A bad option is exit 2 with one line naming the option and the key; nothing is written."""
-    import subprocess
-    import sys
-
     env = dict(os.environ, MUJOCO_GL="disable")
     for script, argv, needle in (
             ("calibrate_vehicle.py", ["--out", str(tmp_path / "cal"), "--starts", "0"], "--starts 0: starts: expected"),

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from auvsim.sim.closed_loop import run_closed_loop
-from auvsim.sim.factories import paper_plant
-from auvsim.results.metrics import Bounds
+from auvsim.sim.factories import build_controller, build_plant, paper_plant
+from auvsim.results.metrics import Bounds, model_replay_errors, run_metrics
 from auvsim.plant.state import MarineState
 from auvsim.plant.plants import pitch_quaternion_wxyz
 from auvsim.results.recording import write_runs
@@ -109,8 +110,6 @@ def test_diverged_plant_ends_run_and_keeps_samples(tmp_path: Path) -> None:
 
 
 def _read_scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    from rerun.chunk import RrdReader
-
     times, values = [], []
     for chunk in RrdReader(path).stream():
         if str(chunk.entity_path) != entity or chunk.is_static:
@@ -128,7 +127,6 @@ def test_recording_reads_back_with_entities_and_values(tmp_path: Path) -> None:
     result = run_closed_loop(_scenario(duration=5.0, noise=0.05), paper_plant(), _controller(), seed=1)
     path = write_runs(tmp_path / "rec.rrd", {"": result}, "name = \"t\"\n", {}, {"": Bounds(0.4, 0.5, 0.35)})
 
-    from rerun.chunk import RrdReader
 
     entities = {str(c.entity_path) for c in RrdReader(path).stream()}
     for e in ("/plots/depth/actual", "/plots/depth/reference", "/plots/delta/command", "/plots/delta/max",
@@ -175,8 +173,6 @@ def test_pose_quaternion_of_linear_plant() -> None:
 
 def test_model_replay_is_exact_on_own_plant_with_full_state() -> None:
     """Replaying the controller's model with the applied inputs reproduces its own plant."""
-    from auvsim.results.metrics import model_replay_errors
-
     cfg = MPCConfig(Ts=TS, p=20, m=3, y_weights=(1.0, 5.0), du_weights=20.0, estimator="full_state")
     ctrl = MPC(paper_model(outputs=("z", "theta")), cfg)
     result = run_closed_loop(_scenario(duration=20.0), paper_plant(), ctrl, seed=0)
@@ -187,8 +183,6 @@ def test_model_replay_is_exact_on_own_plant_with_full_state() -> None:
 
 def test_three_plants_on_one_scenario() -> None:
     """One scenario, three plants; for a small step the linearised vehicle tracks the full one."""
-    from auvsim.sim.factories import build_controller, build_plant
-
     scenario = Scenario().with_values({
         "run.duration_s": 30.0,
         "reference.initial_depth_m": 20.0,
@@ -215,9 +209,6 @@ def test_three_plants_on_one_scenario() -> None:
 def test_measured_vertical_current_fed_forward_reduces_the_depth_error() -> None:
     """A 0.1 m/s downwelling: measured and fed forward (v(t) into eq. 13's dz/dt), the MPC
     counters it before the depth error builds up."""
-    from auvsim.sim.factories import build_controller
-    from auvsim.results.metrics import run_metrics
-
     base = Scenario().with_values({
         "plant.kind": "paper", "run.duration_s": 60.0, "reference.initial_depth_m": 20.0, "reference.steps": [],
         "sensors.depth.noise_std": 0.0, "disturbance.current_ned_mps": [0.0, 0.0, 0.1],
@@ -259,8 +250,6 @@ def test_a_failure_outside_the_plant_also_keeps_the_samples() -> None:
 def test_vehicle_starts_moving_with_the_water_it_is_in() -> None:
     """With a Gauss-Markov current and waves the vehicle starts at its trim speed relative to
     the water at t = 0: no jolt from a current switched on at the first sample."""
-    from auvsim.sim.factories import build_controller, build_plant
-
     scenario = Scenario().with_values({
         "run.duration_s": 1.0, "disturbance.gauss_markov_sigma_mps": 0.3,
         "disturbance.wave_height_m": 1.0, "reference.initial_depth_m": 5.0, "reference.steps": [],
@@ -276,8 +265,6 @@ def test_cached_vehicle_leaks_nothing_between_runs() -> None:
     """The MuJoCo plant reuses one compiled vehicle per variant and process: a run flown
     after a different one (current, pitch offset, linearisation on the same vehicle) is
     bit-identical to the same run flown first."""
-    from auvsim.sim.factories import build_controller, build_plant
-
     a = Scenario().with_values({"run.duration_s": 6.0, "reference.steps": [[1.0, 21.0]]})
     b = a.with_values({"disturbance.current_ned_mps": [0.3, -0.2, 0.05], "plant.initial_pitch_rad": 0.1})
     first = run_closed_loop(a, build_plant(a, "mujoco"), build_controller(a), seed=2)

@@ -13,7 +13,7 @@ from absl.testing import absltest
 from dm_env import test_utils
 
 from auvsim import suite
-from auvsim.plant import frames
+from auvsim.plant import frames, physics as physics_module
 from auvsim.sim.closed_loop import run_closed_loop
 from auvsim.sim.env import make_env
 from auvsim.sim.factories import build_controller, build_plant
@@ -187,8 +187,6 @@ def test_suite_loads_shipped_and_given_scenarios() -> None:
 
 def test_render_gives_a_picture_of_the_vehicle_or_a_warning(monkeypatch: pytest.MonkeyPatch,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
-    from auvsim.plant import physics as physics_module
-
     plant = build_plant(_scenario("mujoco"))
     plant.reset(np.array([0.0, 0.0, 0.0, 20.0]), 0.0)
     monkeypatch.setattr(physics_module, "_warned_no_picture", False)

@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from auvsim.paths import CONFIG_DIR
 PAPER_SCENARIO = CONFIG_DIR / "paper_reproduction.toml"
 
 
 def _entities(path: Path) -> set[str]:
-    from rerun.chunk import RrdReader
-
     return {str(c.entity_path) for c in RrdReader(path).stream()}
 
 
@@ -94,7 +93,6 @@ def test_depth_change_mujoco_short_run(tmp_path: Path, experiment_script) -> Non
               "/plots/innovation/depth", "/track_view/main/path", "/track_view/vs_eq13/path"):
         assert e in ents, e
     # the stern plane drawn at the actual deflection: rotation about the hinge by delta
-    from rerun.chunk import RrdReader
 
     arrays = np.load(out / "arrays.npz")
     for chunk in RrdReader(out / "recording.rrd").stream():

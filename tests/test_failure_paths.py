@@ -17,11 +17,15 @@ import textwrap
 import time
 import warnings
 from pathlib import Path
+import errno
+import importlib.util
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from auvsim.paths import CONFIG_DIR, EXPERIMENTS_DIR, REPO_ROOT
+from auvsim.results import recording
 SCRIPT = EXPERIMENTS_DIR / "depth_change.py"
 PAPER = CONFIG_DIR / "paper_reproduction.toml"
 
@@ -42,8 +46,6 @@ def _digest(folder: Path) -> dict[str, str]:
 
 
 def _samples(rrd: Path, entity: str = "/plots/depth/actual") -> int:
-    from rerun.chunk import RrdReader
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return sum(c.num_rows for c in RrdReader(rrd).stream() if str(c.entity_path) == entity and not c.is_static)
@@ -199,8 +201,6 @@ def test_serve_chooses_free_ports_and_sigterm_leaves_no_rerun_process(tmp_path: 
 
 
 def test_a_busy_port_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
-    from auvsim.results import recording
-
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
@@ -348,11 +348,6 @@ def test_a_recording_that_cannot_start_fails_the_run_in_one_line(tmp_path: Path,
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     """The recording's file cannot even be opened (here: no pipe can be made for it): exit 1,
     one error line naming it, OUT.incomplete/ with the configuration, no traceback."""
-    import errno
-    import importlib.util
-
-    import auvsim.results.recording as recording
-
     def no_pipe(*_a: object, **_k: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 

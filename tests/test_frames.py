@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from auvsim.plant import frames
 
@@ -46,8 +47,6 @@ def test_quaternion_round_trip_and_rotation_consistency() -> None:
 
 
 def test_wxyz_xyzw_and_scipy_agree() -> None:
-    from scipy.spatial.transform import Rotation
-
     for _ in range(10):
         q = _random_quat()
         xyzw = frames.quat_wxyz_to_xyzw(q)
@@ -59,8 +58,6 @@ def test_wxyz_xyzw_and_scipy_agree() -> None:
 
 
 def test_euler_round_trip_and_scipy_zyx() -> None:
-    from scipy.spatial.transform import Rotation
-
     for _ in range(20):
         phi, theta, psi = RNG.uniform(-3, 3), RNG.uniform(-1.5, 1.5), RNG.uniform(-3, 3)
         q = frames.euler_zyx_to_quat_ned(phi, theta, psi)

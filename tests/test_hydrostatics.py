@@ -5,12 +5,17 @@ waterplane ellipse)."""
 from __future__ import annotations
 
 import math
+import ctypes
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from auvsim.plant.hydrostatics import HullSections, segment_area, segment_moment, surface_wrench
+from auvsim.plant.hydrostatics import (
+    C_SOURCE, HullSections, segment_area, segment_moment, surface_kernel, surface_wrench,
+)
 
 RHO, G = 1025.0, 9.81
 A, B = 0.8, 0.095  # REMUS-sized spheroid, m
@@ -110,12 +115,6 @@ def test_centre_of_buoyancy_half_submerged_pitched() -> None:
 def test_c_kernel_matches_python_bit_for_bit(tmp_path) -> None:
     """The C twin of surface_wrench (hydrostatics.C_SOURCE, used by the native stepper) gives
     the same doubles."""
-    import ctypes
-    import shutil
-    import subprocess
-
-    from auvsim.plant.hydrostatics import C_SOURCE
-
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
@@ -156,8 +155,6 @@ double surf(const double* R, double z_o, int n, const double* xs, const double* 
 
 
 def test_fast_path_agrees_with_the_sections() -> None:
-    from auvsim.plant.hydrostatics import surface_kernel
-
     sec = HullSections.spheroid(A, B, 48)
     f = surface_kernel(sec)
     rng = np.random.default_rng(4)

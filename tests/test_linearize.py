@@ -3,18 +3,18 @@ rigid-plane reference, kinematic structure, and the vehicle's own small-amplitud
 
 from __future__ import annotations
 
+import mujoco
+import numpy as np
+import pytest
+from scipy import linalg, signal
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from scipy import linalg, signal  # noqa: E402
-
-from auvsim.plant.linearize import (  # noqa: E402
+from auvsim.plant.linearize import (
     continuous_from_discrete,
     continuous_jacobians,
     linearize_vehicle,
     prescribe_joint,
 )
+from auvsim.plant.vehicle import Vehicle, VehicleVariant
 
 SPEED, DEPTH = 5.0, 20.0
 
@@ -125,8 +125,6 @@ def test_hinge_as_input_equals_a_welded_plane() -> None:
 # ------------------------------------------------------------------ the vehicle
 @pytest.fixture(scope="module")
 def vehicle():
-    from auvsim.plant.vehicle import Vehicle
-
     return Vehicle()
 
 
@@ -176,8 +174,6 @@ def test_two_epsilons_agree(vehicle, lin) -> None:
 
 def test_transition_route_converges_to_continuous_at_first_order() -> None:
     """mjd_transitionFD + matrix log tends to the continuous Jacobian as dt -> 0, error ~ dt."""
-    from auvsim.plant.vehicle import Vehicle, VehicleVariant
-
     errs = []
     for dt in (0.001, 0.0005):
         v = Vehicle(VehicleVariant(timestep_s=dt))
@@ -200,8 +196,6 @@ def test_linear_model_reproduces_small_amplitude_response() -> None:
     that a model with the plane angle as its only input cannot have (2.4 % of the peak pitch
     rate with the default 0.1 s lag, 0.5 % with 1 s). A 10 % error in B or A[q, q] gives > 8 %.
     """
-    from auvsim.plant.vehicle import Vehicle, VehicleVariant
-
     vehicle = Vehicle(VehicleVariant(timestep_s=0.001, servo_timeconst_s=1.0))
     lin = linearize_vehicle(vehicle, SPEED, DEPTH)
     tr = lin.trim

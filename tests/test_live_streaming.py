@@ -5,8 +5,12 @@ from __future__ import annotations
 import subprocess
 import time
 from pathlib import Path
+import signal
+import warnings
 
 import pytest
+import numpy as np
+from rerun.chunk import RrdReader
 
 from auvsim.results.recording import LiveSink, Recorder, rerun_executable
 
@@ -48,12 +52,6 @@ def test_serve_binds_loopback_only(tmp_path: Path) -> None:
 def test_connect_streams_a_run_to_a_running_server(tmp_path: Path, free_port, experiment_script) -> None:
     """depth_change --connect streams the whole run to a gRPC server started beforehand; the
     server (rerun --save) writes what it received, which is read back and checked."""
-    import signal
-    import warnings
-
-    import numpy as np
-    from rerun.chunk import RrdReader
-
     port = free_port()
     received = tmp_path / "received.rrd"
     server = subprocess.Popen([rerun_executable(), "--save", str(received), "--bind", "127.0.0.1",

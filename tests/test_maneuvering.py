@@ -16,11 +16,19 @@ from scipy.integrate import solve_ivp
 
 from auvsim.plant.hydrodynamics import maneuvering_wrench
 from auvsim.plant.linearize import linearize_vehicle
-from auvsim.plant.checks.validation import derivative_table, plane_step_response
+from auvsim.plant.checks.validation import (
+    depth_plane_derivatives, derivative_table, plane_step_response, step_response_comparison,
+)
 from auvsim.plant.vehicle import TimestepError, Vehicle, VehicleDiverged, VehicleVariant
 from auvsim.plant.vehicles import (HydroModelKind, VehicleFileError, load_hydro_model, vehicle_dir,
                              vehicle_names)
 from mpc.model import PAPER_A, PAPER_B
+from auvsim.config.scenario import Scenario, ScenarioError, load_scenario
+from auvsim.paths import CONFIG_DIR
+from auvsim.plant import frames
+from auvsim.plant.mujoco_plant import MujocoPlant
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import build_controller, build_plant
 
 MANEUVERING = [n for n in vehicle_names()
                if load_hydro_model(vehicle_dir(n) / "hydro.toml").kind is HydroModelKind.MANEUVERING]
@@ -314,9 +322,6 @@ def test_servo_hinge_divergence_is_caught() -> None:
 
 # -- scenarios and the main job ------------------------------------------------------------
 def test_scenario_vehicle_key(tmp_path) -> None:
-    from auvsim.plant.mujoco_plant import MujocoPlant
-    from auvsim.config.scenario import Scenario, ScenarioError
-
     s = Scenario().with_values({"plant.vehicle": "remus100", "plant.speed_mps": 1.5})
     plant = MujocoPlant.from_scenario(s)
     assert plant.vehicle.name == "remus100"
@@ -328,11 +333,6 @@ def test_main_job_holds_surge_speed_in_the_dive() -> None:
     """The main job (experiments/configs/depth_change.toml, eq.-13 MPC, 10 m dive at 10 s) on
     the default vehicle: surge within 3 % of 5 m/s throughout the dive (first 60 s), thrust
     held at trim.  (The ellipsoid vehicle fell to 2.8 m/s here: its incidence-drag artefact.)"""
-    from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, build_plant
-    from auvsim.config.scenario import load_scenario
-    from auvsim.paths import CONFIG_DIR
-
     s = load_scenario(CONFIG_DIR / "depth_change.toml")
     s = s.with_values({"run.duration_s": 60.0})
     res = run_closed_loop(s, build_plant(s), build_controller(s), seed=0)
@@ -347,8 +347,6 @@ def test_step_response_comparison_records() -> None:
     """validation.json's step_response record: the default vehicle beside eq. 13 (small step,
     near-linear: depth change within 10 %, pitch within 2 %), the REMUS beside Prestero's own
     depth-plane equations (same trim to 1e-3 rad)."""
-    from auvsim.plant.checks.validation import step_response_comparison
-
     c = step_response_comparison(Vehicle(), 5.0, -0.002, duration_s=5.0)
     d = c.as_dict()
     assert set(d) >= {"depth_change_m", "pitch_max_rad", "speed_min_mps", "reference_depth_change_m"}
@@ -364,8 +362,6 @@ def test_step_response_comparison_records() -> None:
 def test_variants_change_physical_quantities() -> None:
     """Mass, inertia, CG, plane position and any coefficient, through MjSpec / the coefficient
     file; each checked on the quantity it must change (derivatives from the linearisation)."""
-    from auvsim.plant.checks.validation import depth_plane_derivatives
-
     U = 1.5
     base = Vehicle.load("remus100")
     d0 = depth_plane_derivatives(base, U)
@@ -396,8 +392,6 @@ def test_variants_change_physical_quantities() -> None:
 def _impulse_drift(name: str, dt: float, nu0: np.ndarray, T: float = 10.0) -> tuple[float, float]:
     """Largest drift of the world-frame linear and angular impulse (Kirchhoff's, of rigid body
     plus added mass) over T in an ideal fluid, relative to their initial size."""
-    from auvsim.plant import frames
-
     var = VehicleVariant(gravity_mps2=0.0, drag_scale=0.0, lift_scale=0.0, timestep_s=dt)
     v = Vehicle.load(name, var)
     M = v.rigid_mass_frd + v.added_mass_frd

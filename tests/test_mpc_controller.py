@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import math
+import dataclasses
+import pickle
 
 import numpy as np
 import pytest
 from scipy.optimize import linprog, minimize
 
 import mpc
-from mpc import MPC, AnalyticMPC, MPCConfig, QPStatus, load_controller_configs, paper_model
+from mpc import MPC, AnalyticMPC, ControlStep, MPCConfig, QPStatus, load_controller_configs, paper_model
 from mpc.dense_qp import solve_qp_dense
 from mpc.simulate import depth_step_reference, simulate_linear
 
 from auvsim.paths import CONTROLLER_TOML
+from mpc.backends import Outcome, QPSolution, make_backend
 CFGS = load_controller_configs(str(CONTROLLER_TOML))
 MODEL = paper_model()                      # outputs (z, theta)
 PHYS = dict(u_min=-0.4, u_max=0.4, rate_min=-0.5, rate_max=0.5,
@@ -403,8 +406,6 @@ def test_step_rejects_wrongly_shaped_or_meaningless_arrays() -> None:
 def test_a_wrong_answer_from_the_primary_solver_goes_to_the_exact_solver() -> None:
     """A solver that claims SOLVED with a wrong (or NaN) answer is caught by the KKT check:
     the exact solver answers instead, and the step says so."""
-    from mpc.backends import Outcome, QPSolution
-
     cfg = CFGS["constrained"]
     ref_ctrl, ctrl = MPC(MODEL, cfg), MPC(MODEL, cfg)
     y, r = np.array([0.0, 0.0]), np.array([30.0, 0.0])
@@ -503,8 +504,6 @@ def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answe
     solver call (iterations 0, code 0) and its first move equals DAQP's and the dense
     reference's on the same QP to 1e-12; elsewhere DAQP runs. Both kinds occur in a 30 m
     step, and the plan each record computes lazily equals the model's own prediction."""
-    from mpc.backends import make_backend
-
     ctrl = MPC(MODEL, cfg)
     ref = depth_step_reference(2, 0.0, 0.0, 30.0)
     res = simulate_linear(ctrl, 40.0, ref)
@@ -533,11 +532,6 @@ def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answe
 def test_a_step_record_is_immutable_pickles_and_keeps_its_values() -> None:
     """The lean record: fields read back as ControlStep's, a later step does not change an
     earlier record, assignment is refused, and it pickles to an equal ControlStep."""
-    import dataclasses
-    import pickle
-
-    from mpc import ControlStep
-
     ctrl = MPC(MODEL, CFGS["constrained"])
     y, r = np.array([0.0, 0.0]), np.array([30.0, 0.0])
     st = ctrl.step(y, r)

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
+from scipy.linalg import solve_discrete_are
 
-from mpc import MPC, AnalyticMPC, KalmanEstimator, load_controller_configs, paper_model
+from mpc import MPC, AnalyticMPC, KalmanEstimator, MPCConfig, load_controller_configs, paper_model
 from mpc.estimator import augment_output_disturbances
 from mpc.simulate import depth_step_reference, simulate_linear
 
@@ -45,8 +45,6 @@ def test_controller_estimate_is_the_kalman_filter_written_out() -> None:
     """The controller's x[k|k], d[k|k] and innovation equal a filter written here from the
     model (DARE solved here, the toolbox's default noise: unit measurement and input noise,
     Ts per sample on the pitch-disturbance integrator)."""
-    from scipy.linalg import solve_discrete_are
-
     cfg = CFGS["constrained"]
     ctrl = MPC(MODEL, cfg)
     res = simulate_linear(ctrl, 20.0, depth_step_reference(2, 0.0, 0.0, 10.0),
@@ -79,8 +77,6 @@ def test_controller_estimate_is_the_kalman_filter_written_out() -> None:
 def test_toolbox_default_disturbance_noise_is_ts_per_sample() -> None:
     """kalman_disturbance_std left out = Ts per sample (unit white noise through the
     ZOH-discretised integrator 1/s); an explicit value overrides it."""
-    from mpc import MPCConfig
-
     cfg = MPCConfig(Ts=0.2)
     np.testing.assert_array_equal(cfg.channel_vector("kalman_disturbance_std", 2), [0.2, 0.2])
     assert MPCConfig(Ts=0.5, kalman_disturbance_std=1.0).channel_vector("kalman_disturbance_std", 1)[0] == 1.0

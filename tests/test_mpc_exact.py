@@ -28,6 +28,7 @@ from scipy.optimize import linprog
 from mpc import KKT_TOL, MPC, MPCConfig, QPStatus, load_controller_configs, paper_model
 
 from auvsim.paths import CONTROLLER_TOML
+from mpc.simulate import simulate_linear
 CFGS = load_controller_configs(str(CONTROLLER_TOML))
 PHYS = dict(u_min=-0.4, u_max=0.4, rate_min=-0.5, rate_max=0.5,
             y_min=(-math.inf, -0.35), y_max=(math.inf, 0.35))
@@ -365,8 +366,6 @@ def test_perturbed_starts_never_hold_the_plane(backend: str) -> None:
     """100 closed loops from perturbed starts (pitch, heave, pitch rate, plane, target
     depth), 5 s each, warm-started: every step uses an answer (no hold), every answer is
     within its backend's KKT tolerance, and osqp flies the same inputs as daqp."""
-    from mpc.simulate import simulate_linear
-
     cfg = CFGS["constrained"]
     model = paper_model()
     rng = np.random.default_rng(5)

@@ -11,6 +11,8 @@ import pytest
 
 from auvsim.plant.hydrodynamics import submerged_fraction
 from auvsim.plant.vehicle import Vehicle, VehicleDiverged, VehicleVariant
+from auvsim.plant import frames
+from auvsim.plant.trim import TrimError
 
 DEPTH = 30.0
 
@@ -230,8 +232,6 @@ def test_no_global_callback_left_installed(nominal: Vehicle) -> None:
 
 def test_marine_state_matches_frames_module() -> None:
     """The plain-float marine_state equals the auvsim.plant.frames conversions on random states."""
-    from auvsim.plant import frames
-
     v = Vehicle()
     rng = np.random.default_rng(3)
     c = rng.normal(size=3)
@@ -363,7 +363,5 @@ def test_model_hygiene(nominal: Vehicle) -> None:
 
 
 def test_trim_beyond_thruster_limit_says_so(nominal: Vehicle) -> None:
-    from auvsim.plant.trim import TrimError
-
     with pytest.raises(TrimError, match="thrust"):
         nominal.trim(12.0, DEPTH)

@@ -16,6 +16,8 @@ from auvsim.sim.factories import paper_plant
 from auvsim.results.metrics import step_response_metrics
 from auvsim.plant.plants import pitch_quaternion_wxyz
 from auvsim.results.provenance import dumps_toml, write_provenance
+from auvsim.plant.state import Q, STATE_NAMES, THETA, W, Z
+from mpc.model import PAPER_STATE_NAMES
 
 
 def test_linear_plant_matches_ode_solution_with_vertical_current() -> None:
@@ -92,8 +94,5 @@ def test_toml_writer_round_trip(tmp_path: Path) -> None:
 
 def test_plant_and_controller_agree_on_the_state_order() -> None:
     """The plant side's one state order is the controller library's (which cannot import it)."""
-    from auvsim.plant.state import Q, STATE_NAMES, THETA, W, Z
-    from mpc.model import PAPER_STATE_NAMES
-
     assert STATE_NAMES == PAPER_STATE_NAMES
     assert [STATE_NAMES[i] for i in (THETA, W, Q, Z)] == ["theta", "w", "q", "z"]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from auvsim.plant.propulsion import Propeller, PropellerParams, SpeedHold, speed_hold_gains
+from auvsim.plant.propulsion import Propeller, PropellerParams, PropulsionUnit, SpeedHold, speed_hold_gains
 
 RHO = 1025.0
 J_MAX = 0.6632
@@ -148,8 +148,6 @@ def test_speed_hold_respects_rpm_limit(prop: Propeller) -> None:
 
 
 def test_propulsion_unit_interval_means_are_exact(prop: Propeller) -> None:
-    from auvsim.plant.propulsion import PropulsionUnit
-
     unit = PropulsionUnit(prop)
     unit.reset(5.0)
     unit.set_rpm_command(1200.0)

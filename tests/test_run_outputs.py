@@ -5,11 +5,18 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+import os
 
 import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from auvsim.paths import CONFIG_DIR
+from auvsim.config.scenario import load_scenario
+from auvsim.results.metrics import run_metrics
+from auvsim.results.runs import load_run
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import build_controller, build_plant
 PAPER = CONFIG_DIR / "paper_reproduction.toml"
 
 
@@ -50,8 +57,6 @@ def test_arrays_carry_sample_time_and_units(runs: dict[str, Path]) -> None:
 
 
 def test_provenance_has_cwd_end_status_and_wall_time(runs: dict[str, Path]) -> None:
-    import os
-
     prov = json.loads((runs["mpc"] / "provenance.json").read_text())
     assert prov["cwd"] == os.getcwd() and prov["status"] == "completed" and prov["seed"] == 7
     assert prov["wall_time_s"] > 0 and prov["ended_utc"] >= prov["created_utc"]
@@ -59,11 +64,6 @@ def test_provenance_has_cwd_end_status_and_wall_time(runs: dict[str, Path]) -> N
 
 def test_max_abs_delta_is_the_planes_actual_angle(tmp_path: Path) -> None:
     """With a slow servo the plane lags its command: the metric is the plane's angle."""
-    from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, build_plant
-    from auvsim.results.metrics import run_metrics
-    from auvsim.config.scenario import load_scenario
-
     sc = load_scenario(PAPER).with_values({"plant.kind": "mujoco", "run.duration_s": 30.0,
                                            "plant.servo_time_constant_s": 1.5})
     res = run_closed_loop(sc, build_plant(sc), build_controller(sc), seed=0)
@@ -103,10 +103,6 @@ def test_a_diverged_run_is_compared_on_its_own_window(tmp_path: Path, capsys: py
 
 
 def test_load_run_and_compare_runs(runs: dict[str, Path], tmp_path: Path, experiment_script) -> None:
-    from rerun.chunk import RrdReader
-
-    from auvsim.results.runs import load_run
-
     loaded = load_run(runs["mpc"])
     assert loaded.status == "completed" and loaded.scenario.plant.kind == "linearized"
     res = loaded.results[""]

@@ -10,6 +10,10 @@ import pytest
 from auvsim.config.scenario import PLANT_KINDS, PlantSpec, Scenario, ScenarioError, load_scenario, scenario_from_mapping
 from auvsim.paths import CONFIG_DIR
 from auvsim.results.provenance import dumps_toml
+from auvsim.plant.mujoco_plant import vehicle_variant
+from auvsim.plant.vehicle import Vehicle
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import build_controller, paper_plant
 
 
 @pytest.mark.parametrize(
@@ -50,9 +54,6 @@ def test_a_renamed_key_is_one_line_naming_its_new_name(scenario_file) -> None:
 def test_excess_weight_is_weight_minus_buoyancy_on_the_vehicle() -> None:
     """The sign the name states: +10 N of excess weight makes W - B of the flown vehicle 10 N
     larger than the nominal vehicle's (VehicleVariant.net_buoyancy_N is B - W)."""
-    from auvsim.plant.mujoco_plant import vehicle_variant
-    from auvsim.plant.vehicle import Vehicle
-
     nominal = Vehicle()
     heavy = Vehicle(vehicle_variant(PlantSpec(excess_weight_N=10.0)))
     assert heavy.weight_N - heavy.buoyancy_N == pytest.approx(nominal.weight_N - nominal.buoyancy_N + 10.0, abs=1e-6)
@@ -116,9 +117,6 @@ def test_inconsistent_values_name_the_key(tmp_path: Path, text: str, key: str, s
 
 
 def test_sensor_delay_must_be_whole_samples() -> None:
-    from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, paper_plant
-
     s = Scenario().with_values({"plant.kind": "paper", "run.duration_s": 2.0, "sensors.depth.delay_s": 0.1})
     with pytest.raises(ScenarioError, match=r"sensors\.depth\.delay_s"):
         run_closed_loop(s, paper_plant(), build_controller(s), seed=0)  # Ts = 0.2 s

@@ -17,6 +17,7 @@ from auvsim.plant.vehicle import Vehicle, VehicleVariant
 from mpc.config import MPCConfig, load_controller_configs
 from mpc.pid import PIDConfig
 from mpc.schema import ConfigError, whole_multiple
+from auvsim.plant.vehicles import VehicleFileError, load_hydro_model, vehicle_dir
 
 from study_files import STUDY, write_study
 
@@ -124,8 +125,6 @@ def test_whole_multiple_against_exact_arithmetic() -> None:
     ("[hull]", "[hul]\n[hull]", "hul", "unknown table"),
 ])
 def test_vehicle_file_errors_in_the_one_format(tmp_path: Path, old: str, new: str, key: str, words: str) -> None:
-    from auvsim.plant.vehicles import VehicleFileError, load_hydro_model, vehicle_dir
-
     path = tmp_path / "hydro.toml"
     text = (vehicle_dir("remus100") / "hydro.toml").read_text()
     assert old in text

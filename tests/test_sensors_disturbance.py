@@ -6,10 +6,12 @@ import math
 
 import numpy as np
 import pytest
+import mujoco
 
 from auvsim.plant.disturbance import WaterMotion, scene_gravity_mps2
-from auvsim.config.scenario import ChannelSpec, DisturbanceSpec
-from auvsim.plant.sensors import Channel
+from auvsim.config.scenario import ChannelSpec, DisturbanceSpec, SensorSpec
+from auvsim.plant.sensors import Channel, SensorSuite
+from auvsim.paths import MODELS_SCENE as SCENE
 
 TS = 0.1
 
@@ -72,10 +74,6 @@ def test_gauss_markov_stationary_variance_and_correlation_time() -> None:
 
 
 def test_wave_gravity_is_the_vehicle_scenes() -> None:
-    import mujoco
-
-    from auvsim.paths import MODELS_SCENE as SCENE
-
     m = mujoco.MjModel.from_xml_path(str(SCENE))
     assert scene_gravity_mps2() == pytest.approx(float(np.linalg.norm(m.opt.gravity)), rel=1e-12)
 
@@ -96,9 +94,6 @@ def test_airy_wave_orbital_velocity() -> None:
 
 def test_suite_channels_are_independent_streams() -> None:
     """Adding noise to the gyro leaves the depth noise realisation unchanged."""
-    from auvsim.config.scenario import SensorSpec
-    from auvsim.plant.sensors import SensorSuite
-
     quiet = SensorSuite(SensorSpec(depth=ChannelSpec(noise_std=0.1)), TS, np.random.default_rng(7))
     noisy = SensorSuite(SensorSpec(depth=ChannelSpec(noise_std=0.1), pitch_rate=ChannelSpec(noise_std=0.02),
                                    heave=ChannelSpec(bias=0.05)), TS, np.random.default_rng(7))

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -23,8 +24,9 @@ from auvsim.study import ResultStore, RunStatus, VersionMismatch, load_study, ru
 from auvsim.study.execute import DaskExecutor, RunContext, execute_run
 
 from auvsim.paths import EXPERIMENTS_DIR, REPO_ROOT
+from auvsim.study.version import current_version
 
-from study_files import STUDY, write_study  # noqa: E402
+from study_files import STUDY, write_study
 
 
 def _study(tmp: Path, seeds: int = 2, duration: float = 8.0) -> Path:
@@ -55,7 +57,7 @@ def dask_config():
 def test_dask_worker_killed_and_added_mid_sweep_with_crashing_runs(tmp_path: Path, dask_config) -> None:
     """Kill a worker and add two mid-sweep while two runs segfault their workers: every run
     is recorded once, exactly the two crashing runs as failed, the rest as flown serially."""
-    import distributed
+    import distributed  # noqa: PLC0415  optional here: the dask_config fixture skips without it
 
     study = load_study(_study(tmp_path, seeds=4, duration=20.0))
     specs = study.expand()
@@ -92,7 +94,7 @@ def test_dask_worker_killed_and_added_mid_sweep_with_crashing_runs(tmp_path: Pat
 
 @pytest.mark.slow
 def test_adaptive_dask_cluster_that_starts_empty(tmp_path: Path, dask_config) -> None:
-    import distributed
+    import distributed  # noqa: PLC0415  optional here: the dask_config fixture skips without it
 
     study = load_study(_study(tmp_path, seeds=1))
     out = tmp_path / "out"
@@ -106,10 +108,6 @@ def test_adaptive_dask_cluster_that_starts_empty(tmp_path: Path, dask_config) ->
 
 def test_dask_worker_of_another_version_refuses_to_run(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
-    from dataclasses import replace
-
-    from auvsim.study.version import current_version
-
     study = load_study(_study(tmp_path, seeds=1))
     v = current_version(study.controller_files)
     other = replace(v, packages=tuple((k, "0.0" if k == "numpy" else ver) for k, ver in v.packages))

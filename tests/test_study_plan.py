@@ -13,11 +13,9 @@ import pytest
 from auvsim.study import PlanTooLarge, StudyError, load_study
 from auvsim.paths import CONTROLLER_TOML, EXPERIMENTS_DIR
 from auvsim.study.plan import monte_carlo_draws, plan_size, unit_points
+from study_files import STUDY, write_study
 
 CLI = EXPERIMENTS_DIR / "mismatch_sweep.py"
-
-from study_files import STUDY, write_study  # noqa: E402
-
 GOOD = STUDY.replace('"disturbance.current_ned_mps" = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.05]]\n', "")  # 8 runs
 
 

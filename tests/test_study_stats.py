@@ -10,10 +10,11 @@ import pytest
 from scipy import stats as sps
 from scipy.stats import qmc
 
-from auvsim.study.plan import Study
+from auvsim.study.plan import OutputSpec, Study
 from auvsim.study.stats import bootstrap_ci, paired, quantile, sobol_indices
 from auvsim.study.store import RunRecord, RunStatus
 from auvsim.study.tables import monte_carlo_rows, paired_rows, summary_rows
+from auvsim.study.figures import heatmap_grids
 
 
 def ishigami(u: np.ndarray, a: float = 7.0, b: float = 0.1) -> np.ndarray:
@@ -114,9 +115,6 @@ def test_paired_table_on_common_draws() -> None:
 
 
 def test_heatmap_cells_keep_values_beside_failures_and_mark_never_settled(tmp_path) -> None:
-    from auvsim.study.figures import heatmap_grids
-    from auvsim.study.plan import OutputSpec
-
     study = Study(name="s", description="", source="s.toml", base_scenario_path=tmp_path, base=None, base_digest="",
                   plants=("mujoco",), controllers=("mpc",), seeds=(0, 1), grid=(("a", (1.0, 2.0)), ("b", (0.0,))),
                   output=OutputSpec(heatmap_axes=("a", "b")))

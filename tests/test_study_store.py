@@ -15,7 +15,7 @@ from auvsim.study import ResultStore, RunRecord, RunStatus, VersionMismatch, loa
 from auvsim.study.execute import RunContext, execute_run
 from auvsim.study.store import RecordError
 
-from study_files import write_study  # noqa: E402
+from study_files import write_study
 
 
 @pytest.fixture()

@@ -4,7 +4,6 @@ measured on the simulated vehicle, against closed forms computed independently
 
 from __future__ import annotations
 
-
 import math
 
 import numpy as np
@@ -13,6 +12,10 @@ import pytest
 from auvsim.plant.checks.physics_checks import propulsion_check, surface_check, wave_following
 from auvsim.plant.vehicle import Vehicle, VehicleVariant
 from auvsim.plant.vehicles import HydroModelKind, vehicle_names
+from auvsim.config.scenario import DisturbanceSpec, Scenario
+from auvsim.plant.disturbance import WaterMotion
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import build_controller, build_plant
 
 NAMES = vehicle_names()
 MANEUVERING = [n for n in NAMES if Vehicle.load(n).hydro_kind is HydroModelKind.MANEUVERING]
@@ -119,10 +122,6 @@ def test_closed_loop_records_thrust_rpm_and_holds_speed() -> None:
     """The closed loop flies the speed hold on the MuJoCo plant and records thrust and rpm
     (NaN for the linear plants, which have no propulsion), in waves and a Gauss-Markov
     current."""
-    from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import build_controller, build_plant
-    from auvsim.config.scenario import Scenario
-
     sc = Scenario().with_values({"run.duration_s": 6.0, "reference.initial_depth_m": 10.0,
                                  "reference.steps": [[1.0, 12.0]],
                                  "disturbance.wave_height_m": 1.0, "disturbance.gauss_markov_sigma_mps": 0.1})
@@ -143,9 +142,6 @@ def test_neutral_vehicle_rides_an_airy_wave(name: str) -> None:
     the vehicle is, with the water's material acceleration (WaterMotion), the neutral vehicle
     heaves with the water particle (orbit radius a e^{-kd}) to 5 %, and its velocity relative
     to the water stays small (no drift)."""
-    from auvsim.plant.disturbance import WaterMotion
-    from auvsim.config.scenario import DisturbanceSpec
-
     T, d0, Ts = 8.0, 5.0, 0.05
     om = 2 * math.pi / T
     k = om ** 2 / 9.81

@@ -25,9 +25,11 @@ from auvsim.study import (ResultStore, RunRecord, RunStatus, StudyError, SweepEr
 from auvsim.study.tables import scalar_metrics
 
 from auvsim.paths import EXPERIMENTS_DIR, REPO_ROOT, STUDY_CONFIG_DIR
-STUDIES = STUDY_CONFIG_DIR
+from auvsim.study.execute import PoolExecutor, RunContext
+from auvsim.study.sweep import lock_folder as _lock_folder
+from study_files import STUDY, write_study
 
-from study_files import STUDY, write_study  # noqa: E402
+STUDIES = STUDY_CONFIG_DIR
 
 
 def _write(tmp: Path, study: str = STUDY, duration: float = 8.0, name: str = "study.toml") -> Path:
@@ -433,8 +435,6 @@ def test_write_outputs_on_a_partial_sweep(tmp_path: Path, reference_sweep) -> No
 
 
 def test_two_sweeps_cannot_write_one_folder(tmp_path: Path) -> None:
-    from auvsim.study.sweep import lock_folder as _lock_folder
-
     study = load_study(_write(tmp_path))
     out = tmp_path / "out"
     out.mkdir()
@@ -460,8 +460,6 @@ def test_shipped_smoke_study_runs_complete(tmp_path: Path) -> None:
 
 
 def test_a_dead_worker_process_is_recorded_and_the_pool_restarted(tmp_path: Path) -> None:
-    from auvsim.study.execute import PoolExecutor, RunContext
-
     study = load_study(_write(tmp_path))
     specs = study.expand()
     poisoned = {s.id for s in specs if dict(s.overrides)["sensors.depth.bias"] == 0.2 and s.seed == 0}
