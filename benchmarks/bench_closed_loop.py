@@ -37,6 +37,7 @@ import json
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -74,6 +75,149 @@ def _convergence(scenario, dt: float) -> dict[str, float]:
     return out
 
 
+class _Cases:
+    """The rows' workloads on one scenario, MuJoCo plant and controller; each case returns its
+    wall time, s (the timed regions are the same code as the closed loop's)."""
+
+    def __init__(self, duration_s: float, dt: float | None) -> None:
+        values: dict[str, object] = {"run.duration_s": duration_s, "plant.kind": "mujoco"}
+        if dt is not None:
+            values["run.physics_dt_s"] = dt
+        self.duration_s = duration_s
+        self.scenario = scenario = load_scenario(SCENARIO).with_values(values)
+        self.plant = build_plant(scenario)
+        self.vehicle = self.plant.vehicle
+        self.m, self.d = self.vehicle.model, self.vehicle.data
+        self.n_steps = int(round(duration_s / self.m.opt.timestep))
+        self.ctrl = build_controller(scenario)  # built once; every run resets it (set-up timed below)
+        self.per_sample = int(round(self.ctrl.Ts / self.m.opt.timestep))
+        cfg = controller_config(scenario)
+        self.text = config_text(config_record(scenario, {"mpc": cfg}))
+        self.drawing = vehicle_drawing()
+        self.bounds = controller_bounds(cfg, tuple(self.ctrl.model.output_names))
+        #: the last closed-loop run (its controller step times; the recording's input)
+        self.last: list[RunResult] = []
+
+    def cases(self) -> dict[str, Callable[[], float]]:
+        """The rows, in the order they are flown within a repeat."""
+        return {
+            "bare mj_step (py loop)": lambda: self.bare(False),
+            "bare mj_step (nstep)": lambda: self.bare(True),
+            "vehicle alone": self.vehicle_alone,
+            "closed loop": self.closed_loop,
+            "recording alone": self.recording_alone,
+            "closed loop + rrd": self.closed_loop_rrd,
+        }
+
+    def bare(self, nstep: bool) -> float:
+        m, d, n_steps = self.m, self.d, self.n_steps
+        hydrodynamics.unregister(m)  # MuJoCo's own physics only
+        try:
+            mujoco.mj_resetData(m, d)
+            d.qpos[2] = -20.0
+            t0 = time.perf_counter()
+            if nstep:
+                mujoco.mj_step(m, d, nstep=n_steps)
+            else:
+                for _ in range(n_steps):
+                    mujoco.mj_step(m, d)
+            return time.perf_counter() - t0
+        finally:
+            hydrodynamics.register(self.vehicle.hydro)
+
+    def vehicle_alone(self) -> float:
+        vehicle, per_sample = self.vehicle, self.per_sample
+        vehicle.reset(depth_m=20.0, speed_mps=self.scenario.plant.speed_mps)
+        vehicle.set_speed_hold(True)
+        t0 = time.perf_counter()
+        for _ in range(self.n_steps // per_sample):
+            vehicle.step(per_sample)
+        return time.perf_counter() - t0
+
+    def recorder(self, tmp: str) -> Recorder:
+        rec = Recorder(Path(tmp) / "r.rrd", duration_s=self.duration_s,
+                       first_manoeuvre_s=self.scenario.reference.steps[0][0])
+        rec.log_config(self.text)
+        rec.log_static(self.drawing, self.bounds)
+        return rec
+
+    def closed_loop(self) -> float:
+        scenario, plant, ctrl = self.scenario, self.plant, self.ctrl
+        t0 = time.perf_counter()
+        self.last[:] = [run_closed_loop(scenario, plant, ctrl, seed=0)]
+        return time.perf_counter() - t0
+
+    def closed_loop_rrd(self) -> float:
+        scenario, plant, ctrl = self.scenario, self.plant, self.ctrl
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rec = self.recorder(tmp)
+            fly(scenario, plant, ctrl, seed=0, recorder=rec)  # streamed as the run goes
+            rec.close()
+            return time.perf_counter() - t0
+
+    def recording_alone(self) -> float:
+        """The recording of a finished run, sent in the batches fly() uses."""
+        result = self.last[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rec = self.recorder(tmp)
+            send_every = 250
+            for k0 in range(0, result.n_samples, send_every):
+                rec.log_samples(result, k0, min(k0 + send_every, result.n_samples))
+                rec.flush(every_s=0.2)
+            rec.log_track(result)
+            rec.close()
+            return time.perf_counter() - t0
+
+    def setup(self) -> float:
+        t0 = time.perf_counter()
+        build_controller(self.scenario)
+        return time.perf_counter() - t0
+
+
+def _load_average() -> tuple[float, float, float]:
+    return os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+
+
+def _measure(bench: _Cases, repeats: int) -> tuple[dict[str, float], float, tuple[float, ...], tuple[float, ...]]:
+    """(best wall time of each row, s; best controller set-up, s; load average before, after),
+    the rows interleaved repeat by repeat."""
+    cases = bench.cases()
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    ctrl_times: list[float] = []
+    setups: list[float] = []
+    load0 = _load_average()
+    for _ in range(repeats):
+        for name, fn in cases.items():
+            times[name].append(fn())
+            if name == "closed loop":
+                ctrl_times.append(float(np.sum(bench.last[0].signals["step_wall_s"])))
+        setups.append(bench.setup())
+    load1 = _load_average()
+    rows = {k: min(v) for k, v in times.items()}
+    rows["  of which controller"] = min(ctrl_times)
+    return rows, min(setups), load0, load1
+
+
+def _print_rows(bench: _Cases, repeats: int, rows: dict[str, float], setup_s: float, load0: tuple[float, ...],
+                load1: tuple[float, ...]) -> None:
+    duration, base = bench.duration_s, rows["bare mj_step (py loop)"]
+    print(f"{duration:.0f} s simulated, physics dt {bench.m.opt.timestep * 1e3:.3g} ms ({bench.n_steps} steps), "
+          f"control Ts {bench.ctrl.Ts * 1e3:.0f} ms; best of {repeats}, rows interleaved")
+    print(f"{'':24s} {'wall s':>8s} {'sim s / wall s':>15s} {'x bare (py loop)':>17s}")
+    order = ["bare mj_step (py loop)", "bare mj_step (nstep)", "vehicle alone", "closed loop", "  of which controller",
+             "recording alone", "closed loop + rrd"]
+    for name in order:
+        wall = rows[name]
+        print(f"{name:24s} {wall:8.3f} {duration / wall:15.1f} {wall / base:17.2f}")
+    print(f"controller set-up (once per run in a study): {setup_s * 1e3:.1f} ms")
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "all"
+    print(f"pinned to cpu {cpus}; load average before {load0[0]:.2f}, after {load1[0]:.2f} "
+          f"(1 min; {os.cpu_count()} cores)")
+    print(f"closed loop + rrd (streamed): {duration / rows['closed loop + rrd']:.0f}x real time (target >= 1000x)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=180.0, help="simulated seconds per run (the main job's 180)")
@@ -87,129 +231,21 @@ def main(argv: list[str] | None = None) -> int:
         cpu = args.cpu if args.cpu is not None else min(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {cpu})  # threads started from now on (Rerun's writer) share it
 
-    values: dict[str, object] = {"run.duration_s": args.duration, "plant.kind": "mujoco"}
-    if args.dt is not None:
-        values["run.physics_dt_s"] = args.dt
-    scenario = load_scenario(SCENARIO).with_values(values)
-    plant = build_plant(scenario)
-    vehicle = plant.vehicle
-    m, d = vehicle.model, vehicle.data
-    n_steps = int(round(args.duration / m.opt.timestep))
-    ctrl = build_controller(scenario)  # built once; every run resets it (set-up timed below)
-    per_sample = int(round(ctrl.Ts / m.opt.timestep))
-
-    def bare(nstep: bool) -> float:
-        hydrodynamics.unregister(m)  # MuJoCo's own physics only
-        try:
-            mujoco.mj_resetData(m, d)
-            d.qpos[2] = -20.0
-            t0 = time.perf_counter()
-            if nstep:
-                mujoco.mj_step(m, d, nstep=n_steps)
-            else:
-                for _ in range(n_steps):
-                    mujoco.mj_step(m, d)
-            return time.perf_counter() - t0
-        finally:
-            hydrodynamics.register(vehicle.hydro)
-
-    def vehicle_alone() -> float:
-        vehicle.reset(depth_m=20.0, speed_mps=scenario.plant.speed_mps)
-        vehicle.set_speed_hold(True)
-        t0 = time.perf_counter()
-        for _ in range(n_steps // per_sample):
-            vehicle.step(per_sample)
-        return time.perf_counter() - t0
-
-    cfg = controller_config(scenario)
-    text = config_text(config_record(scenario, {"mpc": cfg}))
-    drawing = vehicle_drawing()
-    bounds = controller_bounds(cfg, tuple(ctrl.model.output_names))
-    last: list[RunResult] = []
-
-    def recorder(tmp: str) -> Recorder:
-        rec = Recorder(Path(tmp) / "r.rrd", duration_s=args.duration, first_manoeuvre_s=scenario.reference.steps[0][0])
-        rec.log_config(text)
-        rec.log_static(drawing, bounds)
-        return rec
-
-    def closed_loop() -> float:
-        t0 = time.perf_counter()
-        last[:] = [run_closed_loop(scenario, plant, ctrl, seed=0)]
-        return time.perf_counter() - t0
-
-    def closed_loop_rrd() -> float:
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            rec = recorder(tmp)
-            fly(scenario, plant, ctrl, seed=0, recorder=rec)  # streamed as the run goes
-            rec.close()
-            return time.perf_counter() - t0
-
-    def recording_alone() -> float:
-        """The recording of a finished run, sent in the batches fly() uses."""
-        result = last[0]
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            rec = recorder(tmp)
-            send_every = 250
-            for k0 in range(0, result.n_samples, send_every):
-                rec.log_samples(result, k0, min(k0 + send_every, result.n_samples))
-                rec.flush(every_s=0.2)
-            rec.log_track(result)
-            rec.close()
-            return time.perf_counter() - t0
-
-    def setup() -> float:
-        t0 = time.perf_counter()
-        build_controller(scenario)
-        return time.perf_counter() - t0
-
-    cases = {
-        "bare mj_step (py loop)": lambda: bare(False),
-        "bare mj_step (nstep)": lambda: bare(True),
-        "vehicle alone": vehicle_alone,
-        "closed loop": closed_loop,
-        "recording alone": recording_alone,
-        "closed loop + rrd": closed_loop_rrd,
-    }
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    ctrl_times: list[float] = []
-    setups: list[float] = []
-    load0 = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    for _ in range(args.repeats):
-        for name, fn in cases.items():
-            times[name].append(fn())
-            if name == "closed loop":
-                ctrl_times.append(float(np.sum(last[0].signals["step_wall_s"])))
-        setups.append(setup())
-    load1 = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    rows = {k: min(v) for k, v in times.items()}
-    rows["  of which controller"] = min(ctrl_times)
-    base = rows["bare mj_step (py loop)"]
-    print(f"{args.duration:.0f} s simulated, physics dt {m.opt.timestep * 1e3:.3g} ms ({n_steps} steps), "
-          f"control Ts {ctrl.Ts * 1e3:.0f} ms; best of {args.repeats}, rows interleaved")
-    print(f"{'':24s} {'wall s':>8s} {'sim s / wall s':>15s} {'x bare (py loop)':>17s}")
-    order = ["bare mj_step (py loop)", "bare mj_step (nstep)", "vehicle alone", "closed loop", "  of which controller",
-             "recording alone", "closed loop + rrd"]
-    for name in order:
-        wall = rows[name]
-        print(f"{name:24s} {wall:8.3f} {args.duration / wall:15.1f} {wall / base:17.2f}")
-    print(f"controller set-up (once per run in a study): {min(setups) * 1e3:.1f} ms")
-    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "all"
-    print(f"pinned to cpu {cpus}; load average before {load0[0]:.2f}, after {load1[0]:.2f} "
-          f"(1 min; {os.cpu_count()} cores)")
-    print(f"closed loop + rrd (streamed): {args.duration / rows['closed loop + rrd']:.0f}x real time (target >= 1000x)")
-    conv = _convergence(scenario, float(m.opt.timestep)) if args.convergence else None
+    bench = _Cases(args.duration, args.dt)
+    rows, setup_s, load0, load1 = _measure(bench, args.repeats)
+    _print_rows(bench, args.repeats, rows, setup_s, load0, load1)
+    dt = float(bench.m.opt.timestep)
+    conv = _convergence(bench.scenario, dt) if args.convergence else None
     if conv:
         for k, v in conv.items():
             print(f"convergence, main job, {k}: {v:.3g}")
     if args.out:
+        base = rows["bare mj_step (py loop)"]
         args.out.write_text(json.dumps({
-            "duration_s": args.duration, "physics_dt_s": float(m.opt.timestep),
+            "duration_s": args.duration, "physics_dt_s": dt,
             "wall_s": rows, "ratio_to_bare_py_loop": {k: v / base for k, v in rows.items()},
             "realtime_factor": {k: args.duration / v for k, v in rows.items()},
-            "controller_setup_s": min(setups), "load_average_1min": [load0[0], load1[0]],
+            "controller_setup_s": setup_s, "load_average_1min": [load0[0], load1[0]],
             "convergence": conv, "statistic": f"best of {args.repeats}, interleaved",
         }, indent=2) + "\n")
     return 0

@@ -98,31 +98,46 @@ def collect(folder: Path) -> dict[str, object]:
     """Every result value under ``folder``: ``{relative/file:key -> value or ndarray}``."""
     values: dict[str, object] = {}
     for path in sorted(folder.rglob("*")):
-        rel = path.relative_to(folder).as_posix()
-        if not path.is_file() or path.name in SKIP_FILES:
-            continue
-        if path.suffix == ".json":
-            _flatten(json.loads(path.read_text()), rel, values)
-        elif path.suffix == ".jsonl":
-            # a study's records arrive in completion order: key each by what the run is (plant,
-            # controller, overrides, seed), not by its id, which hashes the code's own files
-            for i, line in enumerate(path.read_text().splitlines()):
-                if line.strip():
-                    record = json.loads(line)
-                    key = _run_key(record) if isinstance(record, dict) else str(i)
-                    _flatten(record, f"{rel}[{key}]", values)
-        elif path.suffix == ".csv":
-            with path.open(newline="") as f:
-                for i, row in enumerate(csv.DictReader(f)):
-                    for k, v in row.items():
-                        if k is not None and not VOLATILE.search(k):
-                            values[f"{rel}[{i}].{k}"] = v
-        elif path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as arrays:
-                for name in arrays.files:
-                    if not VOLATILE.search(name):
-                        values[f"{rel}:{name}"] = arrays[name]
+        if path.is_file() and path.name not in SKIP_FILES:
+            _collect_file(path, path.relative_to(folder).as_posix(), values)
     return values
+
+
+def _collect_file(path: Path, rel: str, values: dict[str, object]) -> None:
+    """The values of one ``.json``, ``.jsonl``, ``.csv`` or ``.npz`` file (others hold none)."""
+    if path.suffix == ".json":
+        _flatten(json.loads(path.read_text()), rel, values)
+    elif path.suffix == ".jsonl":
+        _collect_records(path, rel, values)
+    elif path.suffix == ".csv":
+        _collect_csv(path, rel, values)
+    elif path.suffix == ".npz":
+        _collect_npz(path, rel, values)
+
+
+def _collect_records(path: Path, rel: str, values: dict[str, object]) -> None:
+    """A study's records arrive in completion order: key each by what the run is (plant,
+    controller, overrides, seed), not by its id, which hashes the code's own files."""
+    for i, line in enumerate(path.read_text().splitlines()):
+        if line.strip():
+            record = json.loads(line)
+            key = _run_key(record) if isinstance(record, dict) else str(i)
+            _flatten(record, f"{rel}[{key}]", values)
+
+
+def _collect_csv(path: Path, rel: str, values: dict[str, object]) -> None:
+    with path.open(newline="") as f:
+        for i, row in enumerate(csv.DictReader(f)):
+            for k, v in row.items():
+                if k is not None and not VOLATILE.search(k):
+                    values[f"{rel}[{i}].{k}"] = v
+
+
+def _collect_npz(path: Path, rel: str, values: dict[str, object]) -> None:
+    with np.load(path, allow_pickle=False) as arrays:
+        for name in arrays.files:
+            if not VOLATILE.search(name):
+                values[f"{rel}:{name}"] = arrays[name]
 
 
 def _same(a, b, rtol: float = 0.0) -> bool:

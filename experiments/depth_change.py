@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -101,55 +102,22 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
     with stop.installed():
         # ---- inputs: every error here is one line naming the file or option and key (exit 2)
         RunFolder.check(args.out, args.force)
-        with reading_inputs():
-            scenario, file_seed = load_run_scenario(args.scenario)
-            seed = args.seed if args.seed is not None else (file_seed if file_seed is not None else 0)
-            scenario = apply_options(scenario, {o: getattr(args, a) for o, (_, a) in SCENARIO_OPTIONS.items()},
-                                     {o: k for o, (k, _) in SCENARIO_OPTIONS.items()})
-            controller = build_controller(scenario)
-            check_duration(scenario, controller.Ts, "--duration" if args.duration is not None else None)
-            cfg, bounds = controller_bounds_of(scenario, controller)
-            plant = build_plant(scenario)
-            compare = not args.no_comparison and plant.name != "paper"
-            if compare:
-                ref_scenario = scenario.with_values({"plant.kind": "paper"})
-                ref_plant, ref_controller = build_plant(ref_scenario), build_controller(scenario)
-            drawing = vehicle_drawing(getattr(scenario.plant, "vehicle", None))
+        inp = _read_inputs(args)
         stop.check()
-        kind = scenario.controller.kind
-        config = config_record(scenario, {kind: cfg}, {"experiment": "depth_change", "seed": seed})
+        kind = inp.scenario.controller.kind
+        config = config_record(inp.scenario, {kind: inp.cfg}, {"experiment": "depth_change", "seed": inp.seed})
         folder = RunFolder(args.out, args.force)
         results: dict[str, Any] = {}
         status, error = RunStatus.FAILED, None
         recorder = None
         summary = ""
         try:
-            folder.start(config, seed, cmd)
-            labels = {"": plant.name}
-            if compare:
-                labels[COMPARISON_PREFIX] = "eq. 13"
-            steps = scenario.reference.steps
-            recorder = Recorder(
-                folder.path / "recording.rrd", prefixes=list(labels), labels=labels,
-                live=live_sink_from_args(args), save=args.save,
-                recording_name=f"depth_change: {kind} on {plant.name}, {scenario.name}, seed {seed}",
-                properties={"plant": plant.name, "controller": kind, "scenario": scenario.name,
-                            "scenario_file": scenario.source, "seed": seed, "out": str(args.out)},
-                duration_s=scenario.run.duration_s, first_manoeuvre_s=steps[0][0] if steps else None,
-                track_exaggeration=track_exaggeration_of(scenario))
-            if recorder.web_url:
-                print(f"web viewer: {recorder.web_url}", file=sys.stderr, flush=True)
-            recorder.log_config(config_text(config), about=_about(scenario, plant.name, kind, seed))
-            recorder.log_static(drawing, bounds)
-            vehicle_picture(plant, folder.path / "vehicle_start.png", start_of=(scenario, controller.Ts))
-            results[""] = fly(scenario, plant, controller, seed, recorder, stop=stop)
-            vehicle_picture(plant, folder.path / "vehicle_end.png")
-            status, error = run_status(results[""]), results[""].error
-            if compare and status is not RunStatus.FAILED:
-                stop.check()
-                recorder.log_static(drawing, bounds, prefix=COMPARISON_PREFIX)
-                results[COMPARISON_PREFIX] = fly(ref_scenario, ref_plant, ref_controller, seed, recorder,
-                                                 prefix=COMPARISON_PREFIX, stop=stop)
+            folder.start(config, inp.seed, cmd)
+            recorder = _recorder(args, folder.path, inp, kind)
+            _log_start(recorder, config, inp, kind)
+            status, error = _fly_main(inp, recorder, folder.path, stop, results)
+            if inp.reference is not None and status is not RunStatus.FAILED:
+                _fly_comparison(inp, recorder, stop, results)
         except KeyboardInterrupt as exc:
             status, error = RunStatus.INTERRUPTED, f"interrupted ({getattr(exc, 'signal_name', 'SIGINT')})"
             _keep_partial(results, exc, COMPARISON_PREFIX)
@@ -161,28 +129,136 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
             _keep_partial(results, exc, COMPARISON_PREFIX)
             (folder.path / "traceback.txt").write_text(traceback.format_exc())
         finally:
-            try:
-                if recorder is not None:
-                    recorder.close()
-            except RunFailed as exc:
-                status, error = RunStatus.FAILED, str(exc)
-            try:
-                summary = _write_outputs(results, folder.path, plant.name, kind, status, bounds, scenario, seed,
-                                         controller)
-            except OSError as exc:  # the first failure (e.g. the recording's full disk) is the one reported
-                if status is not RunStatus.FAILED or error is None:
-                    status, error = RunStatus.FAILED, f"{exc.filename or folder.path}: {exc.strerror}"
+            status, error = _close_recording(recorder, status, error)
+            summary, status, error = _outputs_of(results, folder.path, inp, kind, status, error)
             final = folder.finish(status, error=error)
-        if summary:
-            print(summary, file=text_out)
-        print(f"{status.value}: wrote {final}" + (f" ({error})" if error else ""), file=text_out)
+        _report(text_out, summary, status, final, error)
         if recorder is not None:  # None: the recording could not be started (named above)
-            if status is RunStatus.COMPLETED and recorder.web_url:
-                print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
-                recorder.wait_serving(stop)
-            recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
+            _serve_then_shut_down(recorder, status, stop)
     return {RunStatus.COMPLETED: ExitCode.OK, RunStatus.DIVERGED: ExitCode.DIVERGED,
             RunStatus.INTERRUPTED: ExitCode.INTERRUPTED}.get(status, ExitCode.FAILED)
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """What a run needs, read and checked before anything is written.
+
+    ``reference``: (scenario, plant, controller) of the comparison run on the eq. 13 plant,
+    None when it is not flown (``--no-comparison``, or the plant is eq. 13 itself).
+    """
+
+    scenario: Any
+    seed: int
+    controller: Any
+    cfg: Any
+    bounds: Any
+    plant: Any
+    drawing: Any
+    reference: tuple[Any, Any, Any] | None
+
+
+def _read_inputs(args: argparse.Namespace) -> _Inputs:
+    """The scenario with the options applied, the seed, controller, plant and comparison run;
+    every error is one line naming the file or option and key."""
+    with reading_inputs():
+        scenario, file_seed = load_run_scenario(args.scenario)
+        seed = args.seed if args.seed is not None else (file_seed if file_seed is not None else 0)
+        scenario = apply_options(scenario, {o: getattr(args, a) for o, (_, a) in SCENARIO_OPTIONS.items()},
+                                 {o: k for o, (k, _) in SCENARIO_OPTIONS.items()})
+        controller = build_controller(scenario)
+        check_duration(scenario, controller.Ts, "--duration" if args.duration is not None else None)
+        cfg, bounds = controller_bounds_of(scenario, controller)
+        plant = build_plant(scenario)
+        reference = None
+        if not args.no_comparison and plant.name != "paper":
+            ref_scenario = scenario.with_values({"plant.kind": "paper"})
+            reference = (ref_scenario, build_plant(ref_scenario), build_controller(scenario))
+        drawing = vehicle_drawing(getattr(scenario.plant, "vehicle", None))
+    return _Inputs(scenario, seed, controller, cfg, bounds, plant, drawing, reference)
+
+
+def _recorder(args: argparse.Namespace, out: Path, inp: _Inputs, kind: str) -> Recorder:
+    """The run's recording (the main run and, when flown, the comparison run)."""
+    labels = {"": inp.plant.name}
+    if inp.reference is not None:
+        labels[COMPARISON_PREFIX] = "eq. 13"
+    scenario, steps = inp.scenario, inp.scenario.reference.steps
+    return Recorder(
+        out / "recording.rrd", prefixes=list(labels), labels=labels,
+        live=live_sink_from_args(args), save=args.save,
+        recording_name=f"depth_change: {kind} on {inp.plant.name}, {scenario.name}, seed {inp.seed}",
+        properties={"plant": inp.plant.name, "controller": kind, "scenario": scenario.name,
+                    "scenario_file": scenario.source, "seed": inp.seed, "out": str(args.out)},
+        duration_s=scenario.run.duration_s, first_manoeuvre_s=steps[0][0] if steps else None,
+        track_exaggeration=track_exaggeration_of(scenario))
+
+
+def _log_start(recorder: Recorder, config: dict[str, Any], inp: _Inputs, kind: str) -> None:
+    """The web viewer's address, the configuration and the vehicle's static drawing."""
+    if recorder.web_url:
+        print(f"web viewer: {recorder.web_url}", file=sys.stderr, flush=True)
+    recorder.log_config(config_text(config), about=_about(inp.scenario, inp.plant.name, kind, inp.seed))
+    recorder.log_static(inp.drawing, inp.bounds)
+
+
+def _fly_main(inp: _Inputs, recorder: Recorder, out: Path, stop: StopRequest,
+              results: dict[str, Any]) -> tuple[RunStatus, str | None]:
+    """Fly the main run into ``results[""]`` between the vehicle's start and end pictures;
+    (its status, its error)."""
+    vehicle_picture(inp.plant, out / "vehicle_start.png", start_of=(inp.scenario, inp.controller.Ts))
+    results[""] = fly(inp.scenario, inp.plant, inp.controller, inp.seed, recorder, stop=stop)
+    vehicle_picture(inp.plant, out / "vehicle_end.png")
+    return run_status(results[""]), results[""].error
+
+
+def _fly_comparison(inp: _Inputs, recorder: Recorder, stop: StopRequest, results: dict[str, Any]) -> None:
+    """Fly the same scenario and seed on the eq. 13 plant into ``results[COMPARISON_PREFIX]``."""
+    assert inp.reference is not None
+    stop.check()
+    ref_scenario, ref_plant, ref_controller = inp.reference
+    recorder.log_static(inp.drawing, inp.bounds, prefix=COMPARISON_PREFIX)
+    results[COMPARISON_PREFIX] = fly(ref_scenario, ref_plant, ref_controller, inp.seed, recorder,
+                                     prefix=COMPARISON_PREFIX, stop=stop)
+
+
+def _close_recording(recorder: Recorder | None, status: RunStatus,
+                     error: str | None) -> tuple[RunStatus, str | None]:
+    """Close the recording (when started); a failure to finish it fails the run."""
+    try:
+        if recorder is not None:
+            recorder.close()
+    except RunFailed as exc:
+        return RunStatus.FAILED, str(exc)
+    return status, error
+
+
+def _outputs_of(results: dict[str, Any], out: Path, inp: _Inputs, kind: str, status: RunStatus,
+                error: str | None) -> tuple[str, RunStatus, str | None]:
+    """(printed summary, status, error) after writing the outputs of whatever ran; a write
+    failure is reported unless the run had already failed with its own error."""
+    try:
+        summary = _write_outputs(results, out, inp.plant.name, kind, status, inp.bounds, inp.scenario, inp.seed,
+                                 inp.controller)
+    except OSError as exc:  # the first failure (e.g. the recording's full disk) is the one reported
+        if status is not RunStatus.FAILED or error is None:
+            status, error = RunStatus.FAILED, f"{exc.filename or out}: {exc.strerror}"
+        return "", status, error
+    return summary, status, error
+
+
+def _report(text_out: Any, summary: str, status: RunStatus, final: Path, error: str | None) -> None:
+    if summary:
+        print(summary, file=text_out)
+    print(f"{status.value}: wrote {final}" + (f" ({error})" if error else ""), file=text_out)
+
+
+def _serve_then_shut_down(recorder: Recorder, status: RunStatus, stop: StopRequest) -> None:
+    """Serve the web viewer until Ctrl-C after a completed run (when serving), then stop the
+    recording's viewer or server (a completed run keeps a spawned viewer)."""
+    if status is RunStatus.COMPLETED and recorder.web_url:
+        print("serving the web viewer until Ctrl-C", file=sys.stderr, flush=True)
+        recorder.wait_serving(stop)
+    recorder.shutdown(keep_viewer=status is RunStatus.COMPLETED)
 
 
 def _write_outputs(results: dict[str, Any], out: Path, plant: str, kind: str, status: Any, bounds: Any,
