@@ -63,7 +63,7 @@ def _wait_http(url: str, timeout_s: float) -> str:
 
 
 async def _capture(ws_url: str, page_url: str, wait_s: float, width: int, height: int) -> bytes:
-    import websockets
+    import websockets  # noqa: PLC0415  optional, not a project dependency: only this script's capture needs it
 
     async with websockets.connect(ws_url, max_size=None) as ws:
         n = 0
