@@ -32,9 +32,8 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from auvsim.paths import CONFIG_DIR
 from auvsim.cli import (
@@ -139,9 +138,9 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
             RunStatus.INTERRUPTED: ExitCode.INTERRUPTED}.get(status, ExitCode.FAILED)
 
 
-@dataclass(frozen=True)
-class _Inputs:
-    """What a run needs, read and checked before anything is written.
+class _Inputs(NamedTuple):
+    """What a run needs, read and checked before anything is written (a named tuple, not a
+    dataclass: the script also runs when loaded without a ``sys.modules`` entry).
 
     ``reference``: (scenario, plant, controller) of the comparison run on the eq. 13 plant,
     None when it is not flown (``--no-comparison``, or the plant is eq. 13 itself).
