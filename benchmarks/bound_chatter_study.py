@@ -40,6 +40,15 @@ from typing import Any
 
 import numpy as np
 
+from auvsim.config.scenario import load_scenario
+from auvsim.paths import CONFIG_DIR
+from auvsim.results.metrics import bound_chatter
+from auvsim.sim.closed_loop import run_closed_loop
+from auvsim.sim.factories import paper_plant
+from mpc import MPC, AnalyticMPC, paper_model
+from mpc import MPCConfig, load_controller_configs
+from mpc.schema import check_keys
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "benchmarks" / "bound_chatter_study.toml"
 LIMIT = 1.5  # issue 9: both ratios at most 1.5
@@ -57,7 +66,6 @@ class Candidate:
 
 def load_candidates(path: Path) -> tuple[list[int], list[Candidate]]:
     """Seeds and candidates of a study file; a bad key is an error naming the file and key."""
-    from mpc.schema import check_keys
 
     doc = tomllib.loads(path.read_text())
     check_keys(doc, ("seeds", "candidate"), str(path), what="key")
@@ -75,8 +83,6 @@ def load_candidates(path: Path) -> tuple[list[int], list[Candidate]]:
 
 
 def _configs(cand: Candidate):
-    from auvsim.paths import CONFIG_DIR
-    from mpc import MPCConfig, load_controller_configs
 
     base = load_controller_configs(str(CONFIG_DIR / cand.config))
     src = f"{cand.config} + candidate {cand.name!r}"
@@ -87,12 +93,6 @@ def _configs(cand: Candidate):
 
 def fly_pair(cand: Candidate, seed: int, noise: bool, cache: dict, noise_std: float | None = None) -> dict[str, Any]:
     """Both variants of ``cand`` on the paper run: the chatter figures and the run's metrics."""
-    from auvsim.config.scenario import load_scenario
-    from auvsim.paths import CONFIG_DIR
-    from auvsim.results.metrics import bound_chatter
-    from auvsim.sim.closed_loop import run_closed_loop
-    from auvsim.sim.factories import paper_plant
-    from mpc import MPC, AnalyticMPC, paper_model
 
     scenario = load_scenario(CONFIG_DIR / "paper_reproduction.toml")
     if not noise or noise_std is not None:

@@ -19,10 +19,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from auvsim.cli import ArgumentParser, add_common_args, script_main
+from auvsim.results.recording import view_recordings
+from auvsim.results.runs import recording_of
+
 
 def build_parser() -> argparse.ArgumentParser:
-    from auvsim.cli import ArgumentParser, add_common_args
-
     ap = ArgumentParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path, help="run folders or .rrd files (the first sets the cursor)")
     ap.add_argument("--at", type=float, default=None, help="cursor time in s (default: the first manoeuvre)")
@@ -33,15 +35,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from auvsim.cli import script_main
-
     return script_main(build_parser, run, argv)
 
 
 def run(args: argparse.Namespace, cmd: list[str]) -> int:
-    from auvsim.results.recording import view_recordings
-    from auvsim.results.runs import recording_of
-
     files, first_manoeuvre = zip(*(recording_of(p) for p in args.runs), strict=True)
     cursor_s = args.at if args.at is not None else first_manoeuvre[0]
     viewed = view_recordings(list(files), cursor_s, url=args.url, screenshot=args.screenshot)

@@ -9,6 +9,7 @@ lavapipe, ``apt install mesa-vulkan-drivers``); without one these tests are skip
 
 from __future__ import annotations
 
+import socket
 import struct
 from pathlib import Path
 
@@ -25,8 +26,6 @@ def headless_viewer():
     """A headless Rerun viewer on a free port, or a skip naming why none can run here."""
     if not hasattr(rr, "Viewer"):
         pytest.skip(f"rerun-sdk {rr.__version__} has no rr.Viewer (viewer control needs 0.47)")
-    import socket
-
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])

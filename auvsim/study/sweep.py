@@ -39,13 +39,13 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.results.run_folder import drop_none, jsonable
-from auvsim.study.execute import RunContext, iter_records, make_executor
-from auvsim.study.plan import DEFAULT_MAX_RUNS, RunSpec, Study
+from auvsim.study.execute import Executor, RunContext, iter_records, make_executor
+from auvsim.study.plan import DEFAULT_MAX_RUNS, PlannedRun, Study
 from auvsim.study.store import ResultStore, RunRecord, RunStatus
 from auvsim.study.tables import (ATTRIBUTION_COLUMNS, attribution_markdown, attribution_rows, comparison_rows,
                                  ladder_markdown, ladder_rows, monte_carlo_rows, paired_rows, run_rows, sobol_rows,
                                  summary_rows, write_csv)
-from auvsim.study.version import current_version
+from auvsim.study.version import ResultsVersion, current_version
 from auvsim.sim.factories import controller_config
 from mpc.pid import PIDConfig
 from auvsim.results.run_folder import start_run_folder
@@ -86,7 +86,7 @@ def sigterm_as_interrupt() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def plan_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+def plan_rows(specs: Sequence[PlannedRun]) -> list[dict[str, Any]]:
     """Rows of plan.csv: the expanded study."""
     return [{"index": i, "id": s.id, "plant": s.plant, "controller": s.controller, "seed": s.seed,
              "tags": ";".join(s.tags), "overrides": json.dumps(jsonable(s.overrides_dict), sort_keys=True)}
@@ -155,7 +155,7 @@ def run_sweep(
     new_generation: bool = False,
     max_plan: int | None = DEFAULT_MAX_RUNS,
     crash_ids: frozenset[str] = frozenset(),
-    specs: Sequence[RunSpec] | None = None,
+    specs: Sequence[PlannedRun] | None = None,
     connect_timeout_s: float = 10.0,
     executor: Any = None,
 ) -> SweepReport:
@@ -189,63 +189,22 @@ def run_sweep(
         ``on_result``) propagate after the results are closed and the workers stopped.
     """
     t_start = time.perf_counter()
-    if batch < 1:
-        raise ValueError(f"batch = {batch}: must be >= 1")
-    if max_runs is not None and max_runs < 0:
-        raise ValueError(f"max_runs = {max_runs}: must be >= 0")
+    _check_sweep_args(batch, max_runs)
     out = Path(out_dir)
     specs = list(specs) if specs is not None else study.expand(max_runs=max_plan)
     check_out_dir(out)
     version = current_version(study.controller_files)
     if executor is None:
         executor = make_executor(workers, scheduler, batch, len(specs), connect_timeout_s)
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        lock = lock_folder(out)
-    except BaseException:
-        executor.close()
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
+    lock, created = _open_folder(out, executor)
     try:
         store = ResultStore(out, writable=True)
-        try:
-            generation = store.open_generation(version, new_generation)
-        except BaseException:
-            executor.close()
-            if created:
-                lock.close()
-                shutil.rmtree(out, ignore_errors=True)
-            raise
-        existing = store.done()
-        done = {i for i, st in existing.items() if not (retry_failed and st is RunStatus.FAILED)}
-        todo = [s for s in specs if s.id not in done]
-        if max_runs is not None:
-            todo = todo[:max_runs]
+        generation = _open_generation(store, version, new_generation, executor, out, lock, created)
+        done, todo = _missing(store, specs, retry_failed, max_runs)
         _write_provenance(study, out, specs, argv)
         ctx = RunContext(base=study.base, trace_dt_s=study.output.trace_dt_s, cache=cache, version=version,
                          crash_ids=frozenset(crash_ids))
-
-        n_run = n_failed = n_div = 0
-        bar = tqdm(total=len(todo), desc=study.name, unit="run", file=sys.stderr, disable=not progress,
-                   dynamic_ncols=True, smoothing=0.05)
-        results = iter_records(executor, todo, ctx)
-        try:
-            for rec in results:
-                store.append(rec)
-                n_run += 1
-                n_failed += rec.status is RunStatus.FAILED
-                n_div += rec.status is RunStatus.DIVERGED
-                bar.update(1)
-                if n_failed or n_div:
-                    bar.set_postfix(failed=n_failed, diverged=n_div, refresh=False)
-                if on_result is not None:
-                    on_result(rec, n_run)
-        finally:
-            results.close()  # stops the workers if we stopped early
-            bar.close()
-            store.close()
+        n_run, n_failed, n_div = _fly_missing(executor, todo, ctx, store, study.name, progress, on_result)
         all_done = store.done()
         complete = all(s.id in all_done for s in specs)
         if outputs and complete:
@@ -258,7 +217,80 @@ def run_sweep(
         lock.close()
 
 
-def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: list[str] | None) -> None:
+def _check_sweep_args(batch: int, max_runs: int | None) -> None:
+    if batch < 1:
+        raise ValueError(f"batch = {batch}: must be >= 1")
+    if max_runs is not None and max_runs < 0:
+        raise ValueError(f"max_runs = {max_runs}: must be >= 0")
+
+
+def _open_folder(out: Path, executor: Executor) -> tuple[io.TextIOBase, bool]:
+    """Create (when missing) and lock the sweep folder: (the lock, whether this call created
+    it). On failure the executor is closed and a folder this call created removed."""
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return lock_folder(out), created
+    except BaseException:
+        executor.close()
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _open_generation(store: ResultStore, version: ResultsVersion, new_generation: bool, executor: Executor,
+                     out: Path, lock: io.TextIOBase, created: bool) -> str:
+    """The results generation of ``version`` (see :meth:`ResultStore.open_generation`). On
+    failure the executor is closed and a folder this sweep created unlocked and removed."""
+    try:
+        return store.open_generation(version, new_generation)
+    except BaseException:
+        executor.close()
+        if created:
+            lock.close()
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _missing(store: ResultStore, specs: Sequence[PlannedRun], retry_failed: bool,
+             max_runs: int | None) -> tuple[set[str], list[PlannedRun]]:
+    """(ids already done, the runs to fly now: missing ones, failed ones too with
+    ``retry_failed``, at most ``max_runs``)."""
+    existing = store.done()
+    done = {i for i, st in existing.items() if not (retry_failed and st is RunStatus.FAILED)}
+    todo = [s for s in specs if s.id not in done]
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    return done, todo
+
+
+def _fly_missing(executor: Executor, todo: Sequence[PlannedRun], ctx: RunContext, store: ResultStore, name: str,
+                 progress: bool, on_result: Callable[[RunRecord, int], None] | None) -> tuple[int, int, int]:
+    """Fly ``todo`` and append each record as it comes; (runs, failed, diverged) written.
+    The workers are stopped and the store closed however it ends."""
+    n_run = n_failed = n_div = 0
+    bar = tqdm(total=len(todo), desc=name, unit="run", file=sys.stderr, disable=not progress,
+               dynamic_ncols=True, smoothing=0.05)
+    results = iter_records(executor, todo, ctx)
+    try:
+        for rec in results:
+            store.append(rec)
+            n_run += 1
+            n_failed += rec.status is RunStatus.FAILED
+            n_div += rec.status is RunStatus.DIVERGED
+            bar.update(1)
+            if n_failed or n_div:
+                bar.set_postfix(failed=n_failed, diverged=n_div, refresh=False)
+            if on_result is not None:
+                on_result(rec, n_run)
+    finally:
+        results.close()  # stops the workers if we stopped early
+        bar.close()
+        store.close()
+    return n_run, n_failed, n_div
+
+
+def _write_provenance(study: Study, out: Path, specs: Sequence[PlannedRun], argv: list[str] | None) -> None:
 
     config = _sweep_config(study, len(specs))
     seed = study.monte_carlo.seed if study.monte_carlo is not None else study.seeds[0]
@@ -273,7 +305,7 @@ def _write_provenance(study: Study, out: Path, specs: Sequence[RunSpec], argv: l
     write_csv(out / "plan.csv", plan_rows(specs))
 
 
-def load_records(out_dir: Path | str, specs: Sequence[RunSpec] | None = None, writable: bool = False,
+def load_records(out_dir: Path | str, specs: Sequence[PlannedRun] | None = None, writable: bool = False,
                  generation: str | None = None) -> list[RunRecord]:
     """The records of a sweep folder's generation (default: current), in plan order when
     ``specs`` is given (others dropped; each carries the plan's tags)."""
@@ -289,7 +321,7 @@ def load_records(out_dir: Path | str, specs: Sequence[RunSpec] | None = None, wr
     return out
 
 
-def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[RunSpec] | None = None,
+def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[PlannedRun] | None = None,
                   recording: bool = True, generation: str | None = None) -> dict[str, Any]:
     """Write every table and figure from the stored records (works on a partial sweep, an
     empty one, or one with damaged lines: they are skipped with a warning)."""
@@ -328,14 +360,14 @@ def write_outputs(study: Study, out_dir: Path | str, specs: Sequence[RunSpec] | 
     return written
 
 
-def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> tuple[float, dict[str, float]]:
+def estimate_wall_time(study: Study, specs: Sequence[PlannedRun], workers: int) -> tuple[float, dict[str, float]]:
     """(estimated wall time of ``specs`` on ``workers`` cores, s; seconds per simulated
     second of each plant/controller pair): the first planned run of each pair is flown here
     once to time it (its build included, as in a fresh worker)."""
 
     ctx = RunContext(base=study.base, trace_dt_s=0.0, cache=False)
     rate: dict[str, float] = {}
-    firsts: dict[str, RunSpec] = {}
+    firsts: dict[str, PlannedRun] = {}
     for s in specs:
         firsts.setdefault(f"{s.plant}/{s.controller}", s)
     for pair, s in firsts.items():
@@ -350,7 +382,7 @@ def estimate_wall_time(study: Study, specs: Sequence[RunSpec], workers: int) -> 
     return total / max(1, workers), rate
 
 
-def dry_run_text(study: Study, specs: Sequence[RunSpec], out: Path, workers: int | None, scheduler: Any) -> str:
+def dry_run_text(study: Study, specs: Sequence[PlannedRun], out: Path, workers: int | None, scheduler: Any) -> str:
     """What ``--dry-run`` prints: the plan's size by section and kind, what the folder holds
     already, and the estimated wall time. Creates nothing."""
 
