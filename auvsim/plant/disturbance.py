@@ -85,6 +85,14 @@ class WaterMotion:
         sigma = self.spec.gauss_markov_sigma_mps
         self._gm = self._rng.standard_normal(3) * sigma if sigma > 0 else np.zeros(3)
         self._gm_rate = np.zeros(3)
+        # Water that neither wanders nor waves is one velocity and no acceleration for the
+        # whole run: made once, read-only, and handed out at every sample.
+        self._steady: tuple[np.ndarray, np.ndarray] | None = None
+        if not sigma > 0 and not self._amp > 0:
+            steady = (self._c0 + self._gm, np.zeros(3))
+            for a in steady:
+                a.setflags(write=False)
+            self._steady = steady
 
     def peek(self, t: float, position_ned_m: np.ndarray) -> np.ndarray:
         """Water velocity (3,) NED m/s at ``t`` and ``position_ned_m`` without advancing GM."""
@@ -92,6 +100,8 @@ class WaterMotion:
 
     def sample(self, t: float, position_ned_m: np.ndarray) -> np.ndarray:
         """Water velocity (3,) NED m/s at time ``t`` s and position (3,) NED m; advances GM."""
+        if self._steady is not None:
+            return self._steady[0]
         c = self._velocity(t, position_ned_m)
         sigma = self.spec.gauss_markov_sigma_mps
         if sigma > 0:
@@ -106,6 +116,8 @@ class WaterMotion:
         sample (the Gauss-Markov part is the step that ``sample`` just drew, divided by Ts;
         the wave part is the material derivative at ``t + Ts/2``; see the module docstring).  Does not advance
         the process."""
+        if self._steady is not None:
+            return self._steady[1]
         acc = self._gm_rate.copy()
         t = t + 0.5 * self.Ts
         if self._amp > 0:
@@ -121,6 +133,8 @@ class WaterMotion:
         return acc
 
     def _velocity(self, t: float, position_ned_m: np.ndarray) -> np.ndarray:
+        if self._steady is not None:
+            return self._steady[0]
         c = self._c0 + self._gm
         if self._amp > 0:
             depth = max(float(position_ned_m[2]), 0.0)

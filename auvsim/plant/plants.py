@@ -17,6 +17,7 @@ moves only the drawn track.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numpy as np
@@ -94,7 +95,11 @@ class LinearPlant:
         self.x_op = np.zeros(4) if x_op is None else np.asarray(x_op, dtype=float).copy()
         self.x_op[Z] = 0.0
         self.delta_op = float(delta_op)
+        self._op = tuple(self.x_op.tolist())  # x_op as floats for state() (taken again at reset)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # the interval last advanced over and its matrices, Gamma's columns apart (the per-sample path)
+        self._step_dt = math.nan
+        self._step: tuple[np.ndarray, np.ndarray, np.ndarray] = (np.eye(5), np.zeros(5), np.zeros(5))
         self._xi = np.zeros(5)  # [x - x_op, delta - delta_op]; xi[Z] is the absolute depth
         self._cmd = self.delta_op  # the plane command held, rad
         self._t = 0.0
@@ -134,6 +139,7 @@ class LinearPlant:
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"LinearPlant {self.name!r}: x0 must be a finite (4,) array, got {x0!r}")
         self._xi = np.append(x0, float(delta0))
+        self._op = tuple(self.x_op.tolist())
         self._cmd = float(delta0) + self.delta_op
         self._t = 0.0
         self._north = 0.0
@@ -143,20 +149,25 @@ class LinearPlant:
                 water_accel_ned_mps2: np.ndarray | None = None) -> None:
         # The water's acceleration has no term in a model written relative to the water with
         # constant-speed dynamics (eq. 13); the vertical water velocity moves the depth.
-        Phi, Gamma = self._discrete(duration_s)
-        v_down = float(current_ned_mps[2])
-        self._xi = Phi @ self._xi + Gamma[:, 0] * (delta_cmd - self.delta_op) + Gamma[:, 1] * v_down
+        if duration_s != self._step_dt:  # a new interval: its matrices (the loop keeps one)
+            Phi, Gamma = self._discrete(duration_s)
+            self._step = (Phi, Gamma[:, 0].copy(), Gamma[:, 1].copy())
+            self._step_dt = duration_s
+        Phi, g_cmd, g_down = self._step
+        c = current_ned_mps
+        c_north, c_east, c_down = c.tolist() if type(c) is np.ndarray else (float(c[0]), float(c[1]), float(c[2]))
+        self._xi = Phi @ self._xi + g_cmd * (delta_cmd - self.delta_op) + g_down * c_down
         self._cmd = float(delta_cmd)
         self._t += duration_s
-        self._north += (self.speed_mps + float(current_ned_mps[0])) * duration_s
-        self._east += float(current_ned_mps[1]) * duration_s
+        self._north += (self.speed_mps + c_north) * duration_s
+        self._east += c_east * duration_s
 
     def state(self) -> MarineState:
-        x = self._xi[:4] + self.x_op  # x_op[Z] = 0: depth is absolute
-        theta = float(x[THETA])
+        d_theta, d_w, d_q, z, d_delta = self._xi.tolist()
+        op_theta, op_w, op_q, op_z = self._op  # op_z = 0: depth is absolute
+        theta, z = d_theta + op_theta, z + op_z
         # make_state: MarineState(t, theta, w, q, z, delta, u, position, quat, delta_cmd,
         # thrust_N, propeller_rpm, v, phi, psi, p, r), the fast way (one record a sample)
-        return make_state(self._t, theta, float(x[W]), float(x[Q]), float(x[Z]),
-                          float(self._xi[4]) + self.delta_op, self.speed_mps,
-                          np.array([self._north, self._east, x[Z]]), pitch_quaternion_wxyz(theta),
+        return make_state(self._t, theta, d_w + op_w, d_q + op_q, z, d_delta + self.delta_op, self.speed_mps,
+                          np.array([self._north, self._east, z]), pitch_quaternion_wxyz(theta),
                           self._cmd, _NAN, _NAN, 0.0, 0.0, 0.0, 0.0, 0.0)

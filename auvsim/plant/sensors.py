@@ -41,6 +41,10 @@ class Channel:
         self.delay_samples = delay_samples
         self._buffer: deque[float] = deque(maxlen=self.delay_samples + 1)
         self._last: float | None = None
+        # the spec's numbers and the generator's draws, looked up once (the per-sample path)
+        self._noise_std, self._bias, self._quantization = spec.noise_std, spec.bias, spec.quantization
+        self._dropout = spec.dropout_probability
+        self._normal, self._uniform = rng.standard_normal, rng.random
 
     def reset(self) -> None:
         """Forget the delay line and the last delivered value."""
@@ -49,19 +53,21 @@ class Channel:
 
     def measure(self, true_value: float) -> float:
         """The measurement delivered at this sample, given this sample's true value."""
-        s = self.spec
-        if not self._buffer:
-            # A sensor that has just started reports the present value through its delay line.
-            self._buffer.extend([true_value] * (self.delay_samples + 1))
-        else:
-            self._buffer.append(true_value)
-        delayed = self._buffer[0]
+        if self.delay_samples:
+            buf = self._buffer
+            if buf:
+                buf.append(true_value)
+            else:  # a sensor that has just started reports the present value through its delay line
+                buf.extend([true_value] * (self.delay_samples + 1))
+            delayed = buf[0]
+        else:  # no delay line: the present value
+            delayed = true_value
         # Draw noise and dropout every sample so the random stream does not depend on values.
-        noise = self._rng.standard_normal() * s.noise_std if s.noise_std > 0 else 0.0
-        dropped = s.dropout_probability > 0 and self._rng.random() < s.dropout_probability
-        value = delayed + s.bias + noise
-        if s.quantization > 0:
-            value = s.quantization * round(value / s.quantization)
+        noise = self._normal() * self._noise_std if self._noise_std > 0 else 0.0
+        dropped = self._dropout > 0 and self._uniform() < self._dropout
+        value = delayed + self._bias + noise
+        if self._quantization > 0:
+            value = self._quantization * round(value / self._quantization)
         if dropped and self._last is not None:
             return self._last
         self._last = value
@@ -83,6 +89,7 @@ class SensorSuite:
         self.pitch_rate = Channel(spec.pitch_rate, Ts, rate_rng, "pitch_rate")
         self.heave = Channel(spec.heave, Ts, heave_rng, "heave")
         self._channels = (self.depth, self.pitch, self.pitch_rate, self.heave)
+        self._measure = tuple(ch.measure for ch in self._channels)
 
     def reset(self) -> None:
         for ch in self._channels:
@@ -91,5 +98,5 @@ class SensorSuite:
     def measure(self, depth_m: float, pitch_rad: float, pitch_rate_rad_s: float = 0.0,
                 heave_mps: float = 0.0) -> tuple[float, float, float, float]:
         """Measured ``(depth_m, pitch_rad, pitch_rate_rad_s, heave_mps)`` for this sample."""
-        return (self.depth.measure(depth_m), self.pitch.measure(pitch_rad),
-                self.pitch_rate.measure(pitch_rate_rad_s), self.heave.measure(heave_mps))
+        depth, pitch, rate, heave = self._measure
+        return depth(depth_m), pitch(pitch_rad), rate(pitch_rate_rad_s), heave(heave_mps)

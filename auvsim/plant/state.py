@@ -68,19 +68,20 @@ _T = TypeVar("_T")
 def positional_maker(cls: type[_T]) -> Callable[..., _T]:
     """A fast constructor of the frozen slots dataclass ``cls``: ``make(v1, ..., vn)`` takes a
     value for every field, in field order, and fills the slots directly (no ``__init__``, no
-    defaults, no checks): about a third of the cost of ``cls(...)`` in the per-sample loop.
-    The record is the same as ``cls(v1, ..., vn)`` (equal, immutable)."""
-    setters = tuple(getattr(cls, f.name).__set__ for f in fields(cls))  # type: ignore[arg-type]
-    new = object.__new__
+    defaults, no checks; a wrong number of values is a TypeError): about a third of the cost
+    of ``cls(...)`` in the per-sample loop. The record is the same as ``cls(v1, ..., vn)``
+    (equal, immutable).
 
-    def make(*values: Any) -> _T:
-        if len(values) != len(setters):
-            raise TypeError(f"{cls.__name__}: expected {len(setters)} values, got {len(values)}")
-        rec = new(cls)
-        for put, value in zip(setters, values, strict=True):
-            put(rec, value)
-        return rec
-
+    The function is generated with one slot store per field written out (no loop over the
+    fields: half the cost of a loop in the per-sample path)."""
+    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
+    env: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
+    env.update({f"_put{i}": getattr(cls, name).__set__ for i, name in enumerate(names)})
+    params = ", ".join(f"_v{i}" for i in range(len(names)))
+    stores = "".join(f"    _put{i}(rec, _v{i})\n" for i in range(len(names)))
+    src = f"def make_{cls.__name__}({params}, /):\n    rec = _new(_cls)\n{stores}    return rec\n"
+    exec(compile(src, f"<positional_maker {cls.__qualname__}>", "exec"), env)  # noqa: S102  (fixed text)
+    make: Callable[..., _T] = env[f"make_{cls.__name__}"]
     return make
 
 

@@ -153,6 +153,8 @@ class DepthTask(control.Task):
         #: r(t_k), m, for every sample a preview can reach (k = 0 .. N + p)
         self.reference_depth_m = reference_depth(scenario.reference,
                                                  np.arange(self.n_samples + self.preview + 1) * self.Ts)
+        # read-only: the observation's reference_m is a view of it (fixed for the task's life)
+        self.reference_depth_m.setflags(write=False)
         self._k = 0
         self.sample: Sample | None = None
         self.stage: str = "start"
@@ -240,9 +242,11 @@ class DepthTask(control.Task):
         z, th, q, w = self._sensors.measure(s.z, s.theta, s.q, s.w)
         self.sample = _make_sample(k, s, current, accel, z, th, q, w)
         self._state = None
-        m = np.array((z, th, q, w))  # one fresh array a sample; the observation's entries view it
-        self._obs = {"depth_m": m[0:1], "pitch_rad": m[1:2], "pitch_rate_rad_s": m[2:3], "heave_mps": m[3:4],
-                     "reference_m": self.reference_depth_m[k + 1: k + 1 + self.preview].copy()}
+        # one fresh (4, 1) array a sample, its rows the measurements' entries; the reference
+        # a view of the read-only schedule
+        m = np.array(((z,), (th,), (q,), (w,)))
+        self._obs = {"depth_m": m[0], "pitch_rad": m[1], "pitch_rate_rad_s": m[2], "heave_mps": m[3],
+                     "reference_m": self.reference_depth_m[k + 1: k + 1 + self.preview]}
         return self._obs
 
     def get_termination(self, physics: MarinePhysics) -> float | None:
