@@ -39,7 +39,8 @@ from auvsim.plant.physics import plant_physics
 from auvsim.plant.plants import Plant
 from auvsim.config.scenario import Scenario
 from auvsim.sim.controller import Controller, LookAheadConfig, PredictionModel
-from auvsim.sim.task import DepthTask, control_samples, make_environment, reference_depth  # noqa: F401
+from mpc.types import ControlStep
+from auvsim.sim.task import DepthTask, Sample, control_samples, make_environment, reference_depth  # noqa: F401
 
 #: Names of the per-sample signals a run records, each an (N,) array unless noted.
 SIGNALS: tuple[str, ...] = (
@@ -119,6 +120,201 @@ def _status_code(status: Any) -> int:
     return members.index(status)
 
 
+class _Recorder:
+    """The arrays of one run (N planned samples at ``Ts`` s), filled one sample at a time.
+
+    The scalar signals are the rows of one (len(SIGNALS), N) table, written a column (one
+    sample, a tuple in :data:`SIGNALS` order) at a time; a result's ``signals`` are views of
+    its rows up to the samples completed.
+    """
+
+    def __init__(self, N: int, Ts: float, p: int, ny: int, nx: int, measured_v: bool) -> None:
+        self.Ts, self.measured_v = Ts, measured_v
+        self.table = np.full((len(SIGNALS), N), np.nan)
+        self.pos = np.full((N, 3), np.nan)
+        self.quat = np.full((N, 4), np.nan)
+        self.y_pred = np.full((N, p, ny), np.nan)
+        self.x_est = np.full((N, nx), np.nan)
+        self.d_est: list[np.ndarray] = []
+        self.innov = np.full((N, ny), np.nan)
+        self.status_names: dict[int, str] = {}
+        self._status_codes: dict[Any, int] = {}
+        self._last_status: Any = None
+        self._last_code = -1
+
+    def status_code(self, status: Any) -> int:
+        """:func:`_status_code` of ``status``, remembered, its name kept for the result."""
+        if status is self._last_status:  # enum members are singletons: the usual case
+            return self._last_code
+        code = self._status_codes.get(status)
+        if code is None:
+            code = self._status_codes[status] = _status_code(status)
+            self.status_names[code] = status.name
+        self._last_status, self._last_code = status, code
+        return code
+
+    def write(self, k: int, sample: Sample, r_k: float, step: ControlStep, u: float, u_prev: float,
+              step_wall: float) -> None:
+        """Sample ``k``: what the task made, the reference r(t_k) (m), the controller's step, the
+        command ``u`` and the one before (rad), the step's wall time (s)."""
+        s = sample.state
+        c_down = sample.current_ned_mps[2]
+        self.table[:, k] = (  # in SIGNALS order
+            k * self.Ts, r_k, s.z, s.theta, s.w, s.q, s.u, u, s.delta, (u - u_prev) / self.Ts,
+            sample.depth_meas_m, sample.pitch_meas_rad, sample.pitch_rate_meas_rad_s, sample.heave_meas_mps,
+            step.epsilon, self.status_code(step.status), step.iterations, step.solve_time_s, step_wall,
+            step.n_active, step.polish_status, step.kkt_residual, c_down, c_down if self.measured_v else 0.0,
+            s.thrust_N, s.propeller_rpm)
+        self.pos[k] = s.position_ned_m
+        self.quat[k] = s.quat_nb_wxyz
+        self.y_pred[k] = step.y_pred
+        self.x_est[k] = step.x_est
+        self.d_est.append(np.asarray(step.d_est, dtype=float))
+        self.innov[k] = step.innovation
+
+    def signals(self, k_end: int) -> dict[str, np.ndarray]:
+        """Each signal's samples up to ``k_end`` (exclusive), views of the table."""
+        return {name: row[:k_end] for name, row in zip(SIGNALS, self.table, strict=True)}
+
+    def d_est_array(self, k_end: int) -> np.ndarray:
+        """(k_end, nd) disturbance estimates."""
+        return np.array(self.d_est[:k_end]) if self.d_est else np.zeros((k_end, 0))
+
+
+class _Run:
+    """One controller flying one scenario on one plant: the task, its environment, the
+    recorder, and the failure a run ended on (see :func:`run_closed_loop`)."""
+
+    def __init__(self, scenario: Scenario, plant: Plant, controller: Controller, seed: int) -> None:
+        self.scenario, self.plant, self.controller = scenario, plant, controller
+        self.Ts = Ts = float(controller.Ts)
+        self.N = N = control_samples(scenario, Ts)
+        self.output_names = names = tuple(controller.model.output_names)
+        p = self.p = int(controller.config.p)
+        config = controller.config
+        self.preview = config.reference_preview if isinstance(config, LookAheadConfig) else True
+        self.physics = plant_physics(plant, Ts)
+        # no termination limits: only a failing plant ends the run early; no action bound: the
+        # plant takes the controller's command as it is (the vehicle clamps it to its plane range)
+        self.task = DepthTask(scenario, Ts, delta_limit_rad=math.inf, preview=p, seed=seed, limits=None)
+        self.env = make_environment(self.task, self.physics)
+        # the reference for every sample the preview can reach, in the controller's outputs
+        self.r_depth = self.task.reference_depth_m
+        self.r_out = np.zeros((N + p + 1, len(names)))
+        self.idx_z = names.index("z") if "z" in names else None
+        self.idx_theta = names.index("theta") if "theta" in names else None
+        if self.idx_z is not None:
+            self.r_out[:, self.idx_z] = self.r_depth
+        model = controller.model
+        nx = len(model.state_names) if model.state_names else model.A.shape[0]
+        self.measured_v = scenario.disturbance.measured
+        self.nv = model.Bv.shape[1] if model.Bv is not None else 0
+        self.rec = _Recorder(N, Ts, p, len(names), nx, self.measured_v)
+        # the controller's own prediction model, for replaying its predictions in the metrics
+        self.prediction_model = PredictionModel.of(controller)
+        self.y = np.zeros(len(names))
+        self.action = np.zeros(1)
+        self.u_prev = 0.0
+        self.error_stage: str | None = None
+        self.error_tb: str | None = None
+        self.wall0 = time.perf_counter()
+
+    def result(self, k_end: int, error: str | None) -> RunResult:
+        """The run's record up to sample ``k_end`` (exclusive), ending on ``error`` if set."""
+        rec = self.rec
+        return RunResult(
+            scenario=self.scenario, plant_name=self.plant.name, controller_name=type(self.controller).__name__,
+            Ts=self.Ts, output_names=self.output_names, status_names=dict(rec.status_names),
+            signals=rec.signals(k_end), position_ned_m=rec.pos[:k_end], quat_nb_wxyz=rec.quat[:k_end],
+            y_pred=rec.y_pred[:k_end], x_est=rec.x_est[:k_end], d_est=rec.d_est_array(k_end),
+            innovation=rec.innov[:k_end], wall_time_s=time.perf_counter() - self.wall0, error=error,
+            error_stage=self.error_stage if error else None, traceback=self.error_tb if error else None,
+            prediction_model=self.prediction_model,
+        )
+
+    def failed(self, stage: str, k: int, exc: BaseException) -> str:
+        """The error of a sample ``k`` that failed at ``stage`` (its traceback kept)."""
+        self.error_stage = stage
+        self.error_tb = "".join(traceback.format_exception(exc)[-3:])[-2000:]
+        return f"{stage} failed at t = {k * self.Ts:.3f} s (sample {k}): {type(exc).__name__}: {exc}"
+
+    def plant_failed(self, k: int, exc: BaseException) -> str:
+        """The error of a plant that failed over the interval after sample ``k``."""
+        self.error_stage = "plant"
+        Ts = self.Ts
+        return f"plant {self.plant.name!r} failed during [{k * Ts:.3f}, {k * Ts + Ts:.3f}] s: {exc}"
+
+    def start(self) -> str | None:
+        """The episode's start (sample 0) and the controller's reset; the error if sample 0
+        failed (a ScenarioError or the like, raised, if the episode could not start)."""
+        task = self.task
+        try:
+            self.env.reset()
+        except Exception as exc:
+            if task.stage == "start":  # the episode could not start: bad input, not a run's failure
+                raise
+            return self.failed(task.stage, 0, exc)
+        assert task.sample is not None  # made by the episode's start
+        self.u_prev = delta0 = float(task.sample.state.delta)
+        self.controller.reset(u_prev=np.array([delta0]))
+        return None
+
+    def control(self, k: int) -> float:
+        """Sample ``k``: the controller's step on the task's measurements, recorded; its command (rad)."""
+        sample = self.task.sample
+        assert sample is not None  # made by every step's observation
+        y = self.y
+        if self.idx_z is not None:
+            y[self.idx_z] = sample.depth_meas_m
+        if self.idx_theta is not None:
+            y[self.idx_theta] = sample.pitch_meas_rad
+        v_preview = None
+        if self.nv:
+            v_now = sample.current_ned_mps[2] if self.measured_v else 0.0
+            v_preview = np.full((self.p + 1, self.nv), v_now)
+        r_k = self.r_out[k + 1: k + 1 + self.p] if self.preview else self.r_out[k]
+        c0 = time.perf_counter()
+        step = self.controller.step(y, r_k, v_preview, x_meas=sample.state.x())
+        step_wall = time.perf_counter() - c0
+        u = float(step.u[0])
+        self.rec.write(k, sample, self.r_depth[k], step, u, self.u_prev, step_wall)
+        self.u_prev = u
+        return u
+
+    def advance(self, k: int, u: float) -> str | None:
+        """The interval after sample ``k`` with the command ``u`` (rad) held, and sample k + 1;
+        the error if the plant or that sample failed."""
+        self.action[0] = u
+        task = self.task
+        try:
+            self.env.step(self.action)  # the interval, then sample k + 1 (its state, water, sensors)
+        except Exception as exc:  # sample k + 1 failed: keep the samples up to k
+            if task.stage == "action":  # the plant refused the command: the plant failed
+                return self.plant_failed(k, exc)
+            return self.failed(task.stage, k + 1, exc)
+        if self.physics.failure is not None:  # a diverged plant ends the run, keeping what was recorded
+            return self.plant_failed(k, self.physics.failure)
+        return None
+
+    def fly(self, on_sample: Callable[[int, RunResult], None] | None, flush_every: int) -> tuple[int, str | None]:
+        """Samples 0 .. N-1; (the samples completed, the error that ended the run or None);
+        ``on_sample`` called every ``flush_every`` samples (0: never)."""
+        control, advance = self.control, self.advance
+        every = flush_every if on_sample is not None else 0
+        for k in range(self.N):
+            try:
+                u = control(k)
+            except Exception as exc:  # any failure ends the run, keeping the samples before it
+                return k, self.failed("controller", k, exc)
+            error = advance(k, u)
+            if error is not None:
+                return k + 1, error
+            if every and (k + 1) % every == 0:
+                assert on_sample is not None
+                on_sample(k + 1, self.result(k + 1, None))
+        return self.N, None
+
+
 def run_closed_loop(
     scenario: Scenario,
     plant: Plant,
@@ -143,173 +339,11 @@ def run_closed_loop(
     Returns:
         A :class:`RunResult`; ``error`` is set if the plant diverged or a sample failed.
     """
-    Ts = float(controller.Ts)
-    N = control_samples(scenario, Ts)
-    output_names = tuple(controller.model.output_names)
-    ny = len(output_names)
-    p = int(controller.config.p)
-    preview = controller.config.reference_preview if isinstance(controller.config, LookAheadConfig) else True
-
-    physics = plant_physics(plant, Ts)
-    # no termination limits: only a failing plant ends the run early; no action bound: the
-    # plant takes the controller's command as it is (the vehicle clamps it to its plane range)
-    task = DepthTask(scenario, Ts, delta_limit_rad=math.inf, preview=p, seed=seed, limits=None)
-    env = make_environment(task, physics)
-
-    # Reference for every sample the preview can reach.
-    r_depth = task.reference_depth_m
-    r_out = np.zeros((N + p + 1, ny))
-    if "z" in output_names:
-        r_out[:, output_names.index("z")] = r_depth
-    idx_z = output_names.index("z") if "z" in output_names else None
-    idx_theta = output_names.index("theta") if "theta" in output_names else None
-
-    sig = {name: np.full(N, np.nan) for name in SIGNALS}
-    pos = np.full((N, 3), np.nan)
-    quat = np.full((N, 4), np.nan)
-    y_pred = np.full((N, p, ny), np.nan)
-    nx = len(controller.model.state_names) if controller.model.state_names else controller.model.A.shape[0]
-    x_est = np.full((N, nx), np.nan)
-    d_est_list: list[np.ndarray] = []
-    innov = np.full((N, ny), np.nan)
-    status_names: dict[int, str] = {}
-    status_codes: dict[Any, int] = {}
-
-    measured_v = scenario.disturbance.measured
-    nv = controller.model.Bv.shape[1] if controller.model.Bv is not None else 0
-    # the controller's own prediction model, for replaying its predictions in the metrics
-    prediction_model = PredictionModel.of(controller)
-
-    error_stage: str | None = None
-    error_tb: str | None = None
-
-    def partial(k_end: int, error: str | None, wall: float) -> RunResult:
-        d_est = np.array(d_est_list[:k_end]) if d_est_list else np.zeros((k_end, 0))
-        return RunResult(
-            scenario=scenario,
-            plant_name=plant.name,
-            controller_name=type(controller).__name__,
-            Ts=Ts,
-            output_names=output_names,
-            status_names=dict(status_names),
-            signals={k: v[:k_end] for k, v in sig.items()},
-            position_ned_m=pos[:k_end],
-            quat_nb_wxyz=quat[:k_end],
-            y_pred=y_pred[:k_end],
-            x_est=x_est[:k_end],
-            d_est=d_est,
-            innovation=innov[:k_end],
-            wall_time_s=wall,
-            error=error,
-            error_stage=error_stage if error else None,
-            traceback=error_tb if error else None,
-            prediction_model=prediction_model,
-        )
-
-    def failed(stage: str, k: int, exc: Exception) -> str:
-        nonlocal error_stage, error_tb
-        error_stage = stage
-        error_tb = "".join(traceback.format_exception(exc)[-3:])[-2000:]
-        return f"{stage} failed at t = {k * Ts:.3f} s (sample {k}): {type(exc).__name__}: {exc}"
-
-    y = np.zeros(ny)
-    action = np.zeros(1)
-    error: str | None = None
-    wall0 = time.perf_counter()
-    k = 0
-    try:
-        env.reset()
-    except Exception as exc:
-        if task.stage == "start":  # the episode could not start: bad input, not a run's failure
-            raise
-        error = failed(task.stage, 0, exc)
-    if error is None:
-        assert task.sample is not None  # made by the episode's start
-        controller.reset(u_prev=np.array([task.sample.state.delta]))
-        u_prev = float(task.sample.state.delta)
-    for k in range(N) if error is None else range(0):
-        sample = task.sample
-        assert sample is not None  # made by every step's observation
-        s = sample.state
-        current = sample.current_ned_mps
-        z_meas, theta_meas = sample.depth_meas_m, sample.pitch_meas_rad
-        try:
-            if idx_z is not None:
-                y[idx_z] = z_meas
-            if idx_theta is not None:
-                y[idx_theta] = theta_meas
-            v_preview = None
-            if nv:
-                v_now = current[2] if measured_v else 0.0
-                v_preview = np.full((p + 1, nv), v_now)
-            c0 = time.perf_counter()
-            r_k = r_out[k + 1 : k + 1 + p] if preview else r_out[k]
-            step = controller.step(y, r_k, v_preview, x_meas=s.x())
-            step_wall = time.perf_counter() - c0
-            u = float(step.u[0])
-
-            sig["t"][k] = k * Ts
-            sig["reference_depth_m"][k] = r_depth[k]
-            sig["depth_m"][k] = s.z
-            sig["pitch_rad"][k] = s.theta
-            sig["heave_mps"][k] = s.w
-            sig["pitch_rate_rad_s"][k] = s.q
-            sig["surge_mps"][k] = s.u
-            sig["delta_cmd_rad"][k] = u
-            sig["delta_rad"][k] = s.delta
-            sig["delta_rate_rad_s"][k] = (u - u_prev) / Ts
-            sig["depth_meas_m"][k] = z_meas
-            sig["pitch_meas_rad"][k] = theta_meas
-            sig["pitch_rate_meas_rad_s"][k] = sample.pitch_rate_meas_rad_s
-            sig["heave_meas_mps"][k] = sample.heave_meas_mps
-            sig["epsilon"][k] = step.epsilon
-            code = status_codes.get(step.status)
-            if code is None:
-                code = status_codes[step.status] = _status_code(step.status)
-                status_names[code] = step.status.name
-            sig["qp_status"][k] = code
-            sig["qp_iterations"][k] = step.iterations
-            sig["solve_time_s"][k] = step.solve_time_s
-            sig["step_wall_s"][k] = step_wall
-            sig["n_active"][k] = step.n_active
-            sig["qp_polish"][k] = step.polish_status
-            sig["kkt_residual"][k] = step.kkt_residual
-            sig["current_down_mps"][k] = current[2]
-            sig["v_measured_mps"][k] = current[2] if measured_v else 0.0
-            sig["thrust_N"][k] = s.thrust_N
-            sig["propeller_rpm"][k] = s.propeller_rpm
-            pos[k] = s.position_ned_m
-            quat[k] = s.quat_nb_wxyz
-            y_pred[k] = step.y_pred
-            x_est[k] = step.x_est
-            d_est_list.append(np.asarray(step.d_est, dtype=float))
-            innov[k] = step.innovation
-            u_prev = u
-        except Exception as exc:  # any failure ends the run, keeping the samples before it
-            error = failed("controller", k, exc)
-            break
-
-        action[0] = u
-        try:
-            env.step(action)  # the interval, then sample k + 1 (its state, water, sensors)
-        except Exception as exc:  # sample k + 1 failed: keep the samples up to k
-            if task.stage == "action":  # the plant refused the command: the plant failed
-                error = f"plant {plant.name!r} failed during [{k * Ts:.3f}, {k * Ts + Ts:.3f}] s: {exc}"
-                error_stage = "plant"
-            else:
-                error = failed(task.stage, k + 1, exc)
-            k += 1
-            break
-        if physics.failure is not None:  # a diverged plant ends the run, keeping what was recorded
-            error = f"plant {plant.name!r} failed during [{k * Ts:.3f}, {k * Ts + Ts:.3f}] s: {physics.failure}"
-            error_stage = "plant"
-            k += 1
-            break
-        if on_sample is not None and flush_every and (k + 1) % flush_every == 0:
-            on_sample(k + 1, partial(k + 1, None, time.perf_counter() - wall0))
-    else:
-        k = N if error is None else 0
-    result = partial(k, error, time.perf_counter() - wall0)
+    run = _Run(scenario, plant, controller, seed)
+    run.wall0 = time.perf_counter()
+    error = run.start()
+    k_end, error = (0, error) if error is not None else run.fly(on_sample, flush_every)
+    result = run.result(k_end, error)
     if on_sample is not None:
-        on_sample(k, result)
+        on_sample(k_end, result)
     return result
