@@ -23,7 +23,6 @@ from typing import Protocol
 import numpy as np
 from scipy.signal import cont2discrete
 
-from auvsim.plant import frames
 from auvsim.plant.state import Q, THETA, W, Z, MarineState, make_state  # noqa: F401  (the indices, for callers)
 
 _NAN = float("nan")  # MarineState's thrust and rpm without propulsion
@@ -50,9 +49,17 @@ class Plant(Protocol):
 def pitch_quaternion_wxyz(theta_rad: float) -> np.ndarray:
     """Attitude (body FRD -> NED) of a wings-level vehicle heading north at pitch theta.
 
-    A rotation by theta about the body y (starboard) axis: nose-up for theta > 0.
+    A rotation by theta about the body y (starboard) axis: nose-up for theta > 0. It is
+    :func:`auvsim.plant.frames.euler_zyx_to_quat_ned` ``(0, theta, 0)`` with the roll and yaw
+    factors put in (cos 0 = 1, sin 0 = 0): the same products on the pitch terms in the same
+    order, so the same bits (signed zeros too), without the four trigonometric calls for the
+    zero angles (it runs once a sample).
     """
-    return frames.euler_zyx_to_quat_ned(0.0, theta_rad, 0.0)
+    if not math.isfinite(theta_rad):
+        raise ValueError(f"pitch_rad must be finite, got {theta_rad}")
+    cp, sp = math.cos(0.5 * theta_rad), math.sin(0.5 * theta_rad)
+    # frames' (w, x, y, z) with cr = cy = 1 and sr = sy = 0; a factor of 1 changes no bit
+    return np.array([cp + 0.0 * sp * 0.0, 0.0 * cp - sp * 0.0, sp + 0.0 * cp * 0.0, cp * 0.0 - 0.0 * sp])
 
 
 class LinearPlant:

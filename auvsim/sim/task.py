@@ -155,6 +155,7 @@ class DepthTask(control.Task):
                                                  np.arange(self.n_samples + self.preview + 1) * self.Ts)
         # read-only: the observation's reference_m is a view of it (fixed for the task's life)
         self.reference_depth_m.setflags(write=False)
+        self._reference_floats: list[float] = self.reference_depth_m.tolist()  # r(t_k) for the reward
         self._k = 0
         self.sample: Sample | None = None
         self.stage: str = "start"
@@ -206,7 +207,7 @@ class DepthTask(control.Task):
         delta = lim if delta > lim else (-lim if delta < -lim else delta)
         s = self.sample
         assert s is not None  # made by the last observation
-        e = (s.state.z - self.reference_depth_m[self._k]) / self.depth_scale_m
+        e = (s.state.z - self._reference_floats[self._k]) / self.depth_scale_m
         self._reward = -min(e * e + (self.input_penalty * delta) ** 2, 1.0) / self.n_samples
         physics.set_inputs(delta, s.current_ned_mps, s.accel_ned_mps2)
 
