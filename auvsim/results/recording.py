@@ -493,6 +493,40 @@ def _pipe_pending(pipe: Path) -> int:
         os.close(fd)
 
 
+#: plot entity (under the run's prefix) -> the RunResult signal it shows, as logged (SI units).
+_SIGNAL_PLOTS: tuple[tuple[str, str], ...] = (
+    ("plots/depth/actual", "depth_m"), ("plots/depth/reference", "reference_depth_m"),
+    ("plots/depth/measured", "depth_meas_m"), ("plots/delta/command", "delta_cmd_rad"),
+    ("plots/delta/actual", "delta_rad"), ("plots/delta_rate/command", "delta_rate_rad_s"),
+    ("plots/pitch/theta", "pitch_rad"), ("plots/pitch/measured", "pitch_meas_rad"),
+    ("plots/pitch_rate/q", "pitch_rate_rad_s"), ("plots/pitch_rate/measured", "pitch_rate_meas_rad_s"),
+    ("plots/heave/w", "heave_mps"), ("plots/heave/measured", "heave_meas_mps"),
+    ("plots/qp_slack/epsilon", "epsilon"), ("plots/qp_status/status", "qp_status"),
+    ("plots/qp_iterations/iterations", "qp_iterations"), ("plots/water/current_down", "current_down_mps"),
+)
+
+
+class _SampleColumns:
+    """Samples ``k0..k1`` of one run, sent as columns on the run's timeline by ``scalars``."""
+
+    def __init__(self, recorder: Recorder, result: RunResult, k0: int, k1: int, prefix: str) -> None:
+        self.recorder, self.result, self.k0, self.k1, self.prefix = recorder, result, k0, k1, prefix
+        self.index = recorder._index.get(prefix, 0)
+        self.label = recorder.labels.get(prefix, prefix)
+        self.s = {name: arr[k0:k1] for name, arr in result.signals.items()}
+        self.times = [rr.TimeColumn(TIMELINE, duration=self.s["t"])]
+        self.n = len(self.s["t"])
+
+    def scalars(self, path: str, values: np.ndarray, idx: list | None = None) -> None:
+        """One scalar series (comparison runs skip the main-only ones; depth entities negated)."""
+        if self.index > 0 and path.endswith(_MAIN_ONLY):
+            return
+        if path.startswith(_NEGATED):
+            values = -values
+        self.recorder._cols(f"{self.prefix}{path}", self.times if idx is None else idx,
+                            rr.Scalars.columns(scalars=values))
+
+
 class Recorder:
     """Writes one run (or several overlaid) to ``path`` (``.rrd``), and optionally live.
 
@@ -585,61 +619,36 @@ class Recorder:
         if live.kind == "stdout":
             stream.stdout(default_blueprint=self._bp)
             self.live = stream
+        elif live.kind == "connect":
+            self._connect(stream, live.url or "rerun+http://127.0.0.1:9876/proxy")
+        else:
+            self._start_process(stream, live.kind)
+
+    def _connect(self, stream: rr.RecordingStream, url: str) -> None:
+        """Stream to a running viewer or server at ``url`` (a warning if none answers)."""
+        u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1)
+                     .replace("rerun://", "http://", 1))
+        host, port = u.hostname or "127.0.0.1", u.port or 9876
+        if not _reachable(host, port):
+            self._warn(f"--connect: no Rerun server answers at {url}; "
+                       f"the run is recorded to {self.path.name} in the run folder only")
             return
-        if live.kind == "connect":
-            url = live.url or "rerun+http://127.0.0.1:9876/proxy"
-            u = urlparse(url.replace("rerun+http", "http", 1).replace("rerun+https", "https", 1)
-                         .replace("rerun://", "http://", 1))
-            host, port = u.hostname or "127.0.0.1", u.port or 9876
-            if not _reachable(host, port):
-                self._warn(f"--connect: no Rerun server answers at {url}; "
-                           f"the run is recorded to {self.path.name} in the run folder only")
-                return
-            stream.connect_grpc(url, default_blueprint=self._bp)
-            self.url, self.live = url, stream
-            return
-        # spawn / serve: the rerun binary bound to loopback on free ports
-        if live.kind == "spawn" and sys.platform.startswith("linux") and not (
+        stream.connect_grpc(url, default_blueprint=self._bp)
+        self.url, self.live = url, stream
+
+    def _start_process(self, stream: rr.RecordingStream, kind: str) -> None:
+        """spawn / serve: the rerun binary bound to loopback on free ports (a warning if it cannot start)."""
+        if kind == "spawn" and sys.platform.startswith("linux") and not (
                 os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             self._warn(f"no display (DISPLAY and WAYLAND_DISPLAY unset): no Rerun viewer is spawned; the run is "
                        f"recorded to {self.path.name} in the run folder "
                        f"(use --headless to silence this, --serve for the web viewer)")
             return
         grpc = free_port()
-        args = ["--bind", "127.0.0.1", "--port", str(grpc)]
-        web = None
-        if live.kind == "serve":
-            web = free_port()
-            args += ["--serve-web", "--web-viewer-port", str(web)]
-        what = "viewer" if live.kind == "spawn" else "server"
-        busy = [p for p in (grpc, web) if p is not None and not port_is_free(p)]
-        if busy:
-            self._warn(f"the Rerun {what} could not start (port {', '.join(map(str, busy))} on 127.0.0.1 is busy); "
-                       f"the run is recorded to {self.path.name} in the run folder only")
-            return
-        log = tempfile.TemporaryFile()
-        env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "off").replace("off", "error")}
-        try:
-            self.process = subprocess.Popen(
-                [rerun_executable(), *args], stdout=subprocess.DEVNULL, stderr=log, env=env,
-                preexec_fn=_die_with_parent if live.kind == "serve" else None)
-        except OSError as exc:
-            self._warn(f"the Rerun viewer could not start ({exc.strerror}); "
-                       f"the run is recorded to {self.path.name} in the run folder only")
-            return
-        ready = self._wait_listening([grpc] + ([web] if web else []), timeout_s=15.0)
-        if ready:  # a viewer listens before it opens its window, and may fail then
-            t_end = time.monotonic() + (1.0 if live.kind == "spawn" else 0.3)
-            while ready and time.monotonic() < t_end:
-                ready = self.process.poll() is None
-                time.sleep(0.05)
-        if not ready:
-            log.seek(0)
-            text = log.read().decode(errors="replace")
-            reason = _last_error_line(text)
-            if "Address already in use" in text or "address in use" in text.lower():
-                reason = f"port {grpc if web is None else f'{grpc} or {web}'} on 127.0.0.1 is busy"
-            self._stop_process()
+        web = free_port() if kind == "serve" else None
+        what = "viewer" if kind == "spawn" else "server"
+        reason = self._launch(kind, grpc, web)
+        if reason is not None:
             self._warn(f"the Rerun {what} could not start ({reason}); "
                        f"the run is recorded to {self.path.name} in the run folder only")
             return
@@ -648,6 +657,38 @@ class Recorder:
             self.web_url = web_viewer_url(web, self.url)
         stream.connect_grpc(self.url, default_blueprint=self._bp)
         self.live = stream
+
+    def _launch(self, kind: str, grpc: int, web: int | None) -> str | None:
+        """Start the rerun binary on ``grpc`` (and the web viewer on ``web``); None once it
+        listens and stays up, else why not in a few words."""
+        busy = [p for p in (grpc, web) if p is not None and not port_is_free(p)]
+        if busy:
+            return f"port {', '.join(map(str, busy))} on 127.0.0.1 is busy"
+        args = ["--bind", "127.0.0.1", "--port", str(grpc)]
+        if web is not None:
+            args += ["--serve-web", "--web-viewer-port", str(web)]
+        log = tempfile.TemporaryFile()
+        env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "off").replace("off", "error")}
+        try:
+            self.process = subprocess.Popen(
+                [rerun_executable(), *args], stdout=subprocess.DEVNULL, stderr=log, env=env,
+                preexec_fn=_die_with_parent if kind == "serve" else None)
+        except OSError as exc:
+            return str(exc.strerror)
+        ready = self._wait_listening([grpc] + ([web] if web else []), timeout_s=15.0)
+        if ready:  # a viewer listens before it opens its window, and may fail then
+            t_end = time.monotonic() + (1.0 if kind == "spawn" else 0.3)
+            while ready and time.monotonic() < t_end:
+                ready = self.process.poll() is None
+                time.sleep(0.05)
+        if ready:
+            return None
+        log.seek(0)
+        text = log.read().decode(errors="replace")
+        self._stop_process()
+        if "Address already in use" in text or "address in use" in text.lower():
+            return f"port {grpc if web is None else f'{grpc} or {web}'} on 127.0.0.1 is busy"
+        return _last_error_line(text)
 
     def _wait_listening(self, ports: list[int], timeout_s: float) -> bool:
         t_end = time.monotonic() + timeout_s
@@ -859,72 +900,55 @@ class Recorder:
         k1 = result.n_samples if k1 is None else k1
         if k1 <= k0:
             return
-        index = self._index.get(prefix, 0)
-        label = self.labels.get(prefix, prefix)
-        s = {name: arr[k0:k1] for name, arr in result.signals.items()}
-        t = s["t"]
         if prefix not in self._status_doc:
             self._status_doc.add(prefix)
             codes = "\n".join(f"{c} = {n}" for c, n in sorted(result.status_names.items()))
             self._log(f"{prefix}qp_status_codes", rr.TextDocument(
                 "plots/qp_status shows the controller's status per sample as a code:\n" + codes,
                 media_type="text/plain"), static=True)
-        times = [rr.TimeColumn(TIMELINE, duration=t)]
-        n = len(t)
-
-        def scalars(path: str, values: np.ndarray, idx: list = times) -> None:
-            if index > 0 and path.endswith(_MAIN_ONLY):
-                return
-            if path.startswith(_NEGATED):
-                values = -values
-            self._cols(f"{prefix}{path}", idx, rr.Scalars.columns(scalars=values))
-
-        scalars("plots/depth/actual", s["depth_m"])
-        scalars("plots/depth/reference", s["reference_depth_m"])
-        scalars("plots/depth/measured", s["depth_meas_m"])
-        scalars("plots/delta/command", s["delta_cmd_rad"])
-        scalars("plots/delta/actual", s["delta_rad"])
-        scalars("plots/delta_rate/command", s["delta_rate_rad_s"])
-        scalars("plots/pitch/theta", s["pitch_rad"])
-        scalars("plots/pitch/measured", s["pitch_meas_rad"])
-        scalars("plots/pitch_rate/q", s["pitch_rate_rad_s"])
-        scalars("plots/pitch_rate/measured", s["pitch_rate_meas_rad_s"])
-        scalars("plots/heave/w", s["heave_mps"])
-        scalars("plots/heave/measured", s["heave_meas_mps"])
-        scalars("plots/qp_slack/epsilon", s["epsilon"])
-        scalars("plots/qp_status/status", s["qp_status"])
-        scalars("plots/qp_iterations/iterations", s["qp_iterations"])
-        scalars("plots/qp_solve_time/solve_time_ms", s["solve_time_s"] * 1e3)
-        scalars("plots/water/current_down", s["current_down_mps"])
+        cols = _SampleColumns(self, result, k0, k1, prefix)
+        for path, name in _SIGNAL_PLOTS:
+            cols.scalars(path, cols.s[name])
+        cols.scalars("plots/qp_solve_time/solve_time_ms", cols.s["solve_time_s"] * 1e3)
         b = self._bounds.get(prefix, Bounds())
         for group, limit in (("delta", b.delta_rad), ("delta_rate", b.delta_rate_rad_s), ("pitch", b.theta_rad)):
             if limit is not None:
-                scalars(f"plots/{group}/min", np.full(n, -limit))
-                scalars(f"plots/{group}/max", np.full(n, limit))
+                cols.scalars(f"plots/{group}/min", np.full(cols.n, -limit))
+                cols.scalars(f"plots/{group}/max", np.full(cols.n, limit))
+        self._log_estimator(cols)
+        if "z" in result.output_names:
+            self._log_depth_predictions(cols, result.output_names.index("z"))
+        self._log_world(cols)
+
+    def _log_estimator(self, cols: _SampleColumns) -> None:
+        """Innovation per output and the disturbance estimates (their series named once)."""
+        result, k0, k1, prefix = cols.result, cols.k0, cols.k1, cols.prefix
         for j, name in enumerate(result.output_names):
             series = {"z": "depth", "theta": "pitch"}.get(name, name)
-            scalars(f"plots/innovation/{series}", result.innovation[k0:k1, j])
+            cols.scalars(f"plots/innovation/{series}", result.innovation[k0:k1, j])
         for j in range(result.d_est.shape[1] if result.d_est.ndim == 2 else 0):
             path = f"plots/disturbance/d{j}"
             if k0 == 0:
                 self._log(f"{prefix}{path}", rr.SeriesLines(
-                    names=f"d_est[{j}] [model units]" + (f" ({label})" if len(self.prefixes) > 1 else ""),
-                    colors=[_shade(RUN_COLORS[j % len(RUN_COLORS)], index)]), static=True)
-            scalars(path, result.d_est[k0:k1, j])
+                    names=f"d_est[{j}] [model units]" + (f" ({cols.label})" if len(self.prefixes) > 1 else ""),
+                    colors=[_shade(RUN_COLORS[j % len(RUN_COLORS)], cols.index)]), static=True)
+            cols.scalars(path, result.d_est[k0:k1, j])
 
-        # j-step-ahead predictions, drawn at the time they predict, clipped to the run.
+    def _log_depth_predictions(self, cols: _SampleColumns, jz: int) -> None:
+        """The 1-step and p-step depth predictions, drawn at the time they predict, clipped to the run."""
+        result, t = cols.result, cols.s["t"]
         t_end = self.duration_s if self.duration_s is not None else math.inf
-        if "z" in result.output_names:
-            jz = result.output_names.index("z")
-            p = result.y_pred.shape[1]
-            for name, j in (("1_step", 1), ("p_step", p)):
-                t_target = t + j * result.Ts
-                keep = t_target < t_end + 1e-9
-                if np.any(keep):
-                    scalars(f"plots/depth/predicted_{name}", result.y_pred[k0:k1, j - 1, jz][keep],
-                            idx=[rr.TimeColumn(TIMELINE, duration=t_target[keep])])
+        p = result.y_pred.shape[1]
+        for name, j in (("1_step", 1), ("p_step", p)):
+            t_target = t + j * result.Ts
+            keep = t_target < t_end + 1e-9
+            if np.any(keep):
+                cols.scalars(f"plots/depth/predicted_{name}", result.y_pred[cols.k0:cols.k1, j - 1, jz][keep],
+                             idx=[rr.TimeColumn(TIMELINE, duration=t_target[keep])])
 
-        # 3D: vehicle pose, plane deflection, reference plane, predicted path.
+    def _log_world(self, cols: _SampleColumns) -> None:
+        """3D: vehicle pose, plane deflection, reference plane, predicted path."""
+        result, k0, k1, prefix, times, n = cols.result, cols.k0, cols.k1, cols.prefix, cols.times, cols.n
         pos = result.position_ned_m[k0:k1]
         self._cols(f"{prefix}world/vehicle", times, rr.Transform3D.columns(translation=pos))
         self._cols(f"{prefix}world/vehicle/body", times,
@@ -932,26 +956,27 @@ class Recorder:
         drawing = self._drawing.get(prefix)
         if drawing is not None:
             axis = np.asarray(drawing.hinge_axis, dtype=float)
-            half = 0.5 * s["delta_rad"]
+            half = 0.5 * cols.s["delta_rad"]
             qp = np.column_stack([np.outer(np.sin(half), axis), np.cos(half)])  # xyzw
             self._cols(f"{prefix}world/vehicle/body/stern_plane/deflection", times,
                        rr.Transform3D.columns(quaternion=qp))
-        ref_center = np.column_stack([pos[:, 0], pos[:, 1], s["reference_depth_m"]])
+        ref_center = np.column_stack([pos[:, 0], pos[:, 1], cols.s["reference_depth_m"]])
         self._cols(f"{prefix}world/reference", times,
                    rr.Boxes3D.columns(centers=ref_center, half_sizes=np.tile([15.0, 15.0, 0.01], (n, 1)),
                                       colors=np.tile([214, 39, 40, 60], (n, 1))))
-        if "z" in result.output_names:
-            jz = result.output_names.index("z")
-            p = result.y_pred.shape[1]
-            ahead = np.arange(1, p + 1) * result.Ts * np.maximum(s["surge_mps"], 0.0)[:, None]  # (n, p) m
-            strips = np.stack([pos[:, 0:1] + ahead, np.repeat(pos[:, 1:2], p, axis=1), result.y_pred[k0:k1, :, jz]],
-                              axis=-1)  # (n, p, 3)
-            if k0 == 0:
-                self._log(f"{prefix}world/prediction", rr.LineStrips3D.from_fields(
-                    colors=[_shade(RUN_COLORS[index % len(RUN_COLORS)], 0)], labels=[f"MPC prediction ({label})"],
-                    show_labels=False), static=True)
-            self._cols(f"{prefix}world/prediction", times,
-                       rr.LineStrips3D.columns(strips=strips).partition([1] * n))  # one (p, 3) strip per sample
+        if "z" not in result.output_names:
+            return
+        jz = result.output_names.index("z")
+        p = result.y_pred.shape[1]
+        ahead = np.arange(1, p + 1) * result.Ts * np.maximum(cols.s["surge_mps"], 0.0)[:, None]  # (n, p) m
+        strips = np.stack([pos[:, 0:1] + ahead, np.repeat(pos[:, 1:2], p, axis=1), result.y_pred[k0:k1, :, jz]],
+                          axis=-1)  # (n, p, 3)
+        if k0 == 0:
+            self._log(f"{prefix}world/prediction", rr.LineStrips3D.from_fields(
+                colors=[_shade(RUN_COLORS[cols.index % len(RUN_COLORS)], 0)],
+                labels=[f"MPC prediction ({cols.label})"], show_labels=False), static=True)
+        self._cols(f"{prefix}world/prediction", times,
+                   rr.LineStrips3D.columns(strips=strips).partition([1] * n))  # one (p, 3) strip per sample
 
     def log_track(self, result: RunResult, prefix: str = "") -> None:
         """The path flown, coloured and labelled per run: in the world and in the track view."""
