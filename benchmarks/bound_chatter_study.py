@@ -44,7 +44,7 @@ from auvsim.config.scenario import load_scenario
 from auvsim.paths import CONFIG_DIR
 from auvsim.results.metrics import bound_chatter
 from auvsim.sim.closed_loop import run_closed_loop
-from auvsim.sim.factories import paper_plant
+from auvsim.sim.factories import controller_bounds, paper_plant
 from mpc import MPC, AnalyticMPC, paper_model
 from mpc import MPCConfig, load_controller_configs
 from mpc.schema import check_keys
@@ -104,7 +104,7 @@ def fly_pair(cand: Candidate, seed: int, noise: bool, cache: dict, noise_std: fl
         cache[key] = run_closed_loop(scenario, paper_plant(), AnalyticMPC(model, unc_cfg), seed)
     unc = cache[key]
     con = run_closed_loop(scenario, paper_plant(), MPC(model, con_cfg), seed)
-    theta_bound = 0.35
+    theta_bound = controller_bounds(con_cfg, tuple(model.output_names)).theta_rad  # the constrained file's
     t_dive = scenario.reference.steps[-1][0]
     ch = bound_chatter(con, unc, theta_bound, t_from=t_dive)
     s = con.signals

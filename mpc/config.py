@@ -200,6 +200,16 @@ class MPCConfig:
         """Number of free moves per input (the number of blocks)."""
         return len(self.blocks)
 
+    def symmetric_bound(self, lo: str, hi: str, j: int = 0) -> float | None:
+        """min(|lo|, |hi|) of the bound pair ``lo``/``hi`` (e.g. ``"u_min"``, ``"u_max"``) at
+        the first sample, channel ``j``: the symmetric bound the metrics and the PID use;
+        None when both sides are unbounded."""
+        lo_v, hi_v = (float(np.ravel(getattr(self, name))[j] if np.ndim(getattr(self, name))
+                            else getattr(self, name)) for name in (lo, hi))
+        if math.isinf(lo_v) and math.isinf(hi_v):
+            return None
+        return min(abs(lo_v), abs(hi_v))
+
     def expand(self, name: str, n: int) -> np.ndarray:
         """The (p, n) array of profile ``name`` (weight/bound/ECR) for n channels.
 

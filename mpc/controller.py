@@ -35,8 +35,9 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
 
 Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]
 (duals, innovation, parameters, QP variables z = [dU; eps_s], applied input, K w) so that
-the fused maps above read and write slices of it, not copies; nothing is allocated per step
-but the record's copy of [e; w; z; u] and what the solver returns. Per-step cost on a slow
+the fused maps above read and write slices of it, not copies; no numpy array is allocated per
+step but the record's copy of [e; w; z; u] and what the solver returns (a few small Python
+lists are: ``tolist`` for the norms and sums below). Per-step cost on a slow
 machine is the number of numpy calls, not their arithmetic: the mat-vecs are bound
 ``ndarray.dot(x, out)`` methods (half ``np.dot``'s call cost, the same bits), maxima are
 ``v[argmax(v)]``, small norms and the finiteness test run on Python floats.

@@ -45,10 +45,12 @@ import math
 
 import numpy as np
 
+from .qp import QP_INF
+
 __all__ = ["KKTCheck"]
 
 _hypot = math.hypot
-_NONE = 1e20                  # a bound at or beyond it is "none" (mpc.qp.QP_INF = 1e30)
+_NONE = QP_INF * 1e-10        # a bound at or beyond it is "none" (QP_INF, far above any bound, less rounding)
 
 
 class KKTCheck:

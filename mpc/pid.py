@@ -58,7 +58,7 @@ import numpy as np
 
 from .config import MPCConfig
 from .model import LinearModel
-from .schema import INTERNAL, check_keys, check_table, label, rule, settings, validate
+from .schema import INTERNAL, ConfigError, check_keys, check_table, fail, label, rule, settings, validate
 from .types import ControlStep, QPStatus
 
 __all__ = ["PIDConfig", "CascadedPID"]
@@ -139,7 +139,8 @@ class PIDConfig:
         return cls(**dict(mapping), source=source)
 
     def to_mapping(self) -> dict[str, Any]:
-        """Plain TOML-friendly dict of every setting (round-trips with :meth:`from_mapping`)."""
+        """Plain dict of every setting (round-trips with :meth:`from_mapping`; a plane limit of
+        None means "from the MPC configuration" and is left out of TOML)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "source"}
 
     def with_plane_limits(self, mpc: MPCConfig) -> "PIDConfig":
@@ -150,15 +151,25 @@ class PIDConfig:
             return self
         return dataclasses.replace(
             self,
-            delta_limit_rad=_symmetric_bound(mpc, "u_min", "u_max") if self.delta_limit_rad is None
+            delta_limit_rad=_plane_limit(mpc, "u_min", "u_max", finite=True) if self.delta_limit_rad is None
             else self.delta_limit_rad,
-            delta_rate_limit_rad_s=_symmetric_bound(mpc, "rate_min", "rate_max") if self.delta_rate_limit_rad_s is None
-            else self.delta_rate_limit_rad_s)
+            delta_rate_limit_rad_s=_plane_limit(mpc, "rate_min", "rate_max", finite=False)
+            if self.delta_rate_limit_rad_s is None else self.delta_rate_limit_rad_s)
 
 
-def _symmetric_bound(mpc: MPCConfig, lo: str, hi: str) -> float:
-    """min(|lo|, |hi|) of an MPC bound pair at its first sample and input (inf: none)."""
-    return float(min(abs(mpc.expand(lo, 1)[0, 0]), abs(mpc.expand(hi, 1)[0, 0])))
+def _plane_limit(mpc: MPCConfig, lo: str, hi: str, finite: bool) -> float:
+    """The PID's plane limit from the MPC's bound pair (:meth:`MPCConfig.symmetric_bound`);
+    a ConfigError naming the MPC's file and keys when it gives none the PID can use."""
+    bound = mpc.symmetric_bound(lo, hi)
+    if bound is None:
+        if not finite:
+            return math.inf
+        raise fail(ConfigError, label(mpc.source, MPCConfig), f"{lo}/{hi}",
+                   "the PID takes its plane limit from these bounds: expected a finite bound, got none")
+    if bound <= 0.0:
+        raise fail(ConfigError, label(mpc.source, MPCConfig), f"{lo}/{hi}",
+                   f"the PID takes its plane limit min(|{lo}|, |{hi}|) from these bounds: expected > 0, got {bound:g}")
+    return bound
 
 
 def _clip(value: float, limit: float) -> float:

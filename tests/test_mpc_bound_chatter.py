@@ -3,8 +3,8 @@
 A 25 m dive on eq. 13 (exact ZOH loop, mpc.simulate) with the paper's 0.05 m white depth
 noise, seeded: over the samples where the constrained run's |theta| is within 2 % of the
 0.35 rad bound, the total variation sum |delta(k+1) - delta(k)| of the constrained MPC's
-plane against the unconstrained law's over the same samples (the paper reproduction's
-``bound_chatter``, written out again here). With controller_sensor_matched.toml (the filter
+plane against the unconstrained law's over the same samples (``auvsim.results.metrics.bound_chatter``'s
+measure, written out again here). With controller_sensor_matched.toml (the filter
 told the sensors) the ratio stays below 1.5; with the toolbox filter of controller.toml it
 is several times that (the chatter this option removes), so the test fails if it returns.
 

@@ -12,9 +12,10 @@ from auvsim.sim.factories import build_controller, paper_plant
 from auvsim.results.metrics import Bounds, run_metrics
 from auvsim.config.scenario import scenario_from_mapping
 from auvsim.paths import CONTROLLER_TOML
-from mpc import load_controller_configs, paper_model
+from mpc import MPCConfig, load_controller_configs, paper_model
 from mpc.model import PAPER_A, PAPER_B
 from mpc.pid import CascadedPID, PIDConfig
+from mpc.schema import ConfigError
 from mpc.types import QPStatus
 
 #: The plane limits the PID shares with the constrained MPC (their one source).
@@ -232,3 +233,16 @@ def test_plane_limits_come_from_the_mpc_configuration() -> None:
     with pytest.raises(ValueError, match="delta_limit_rad"):
         CascadedPID(paper_model())
     assert build_controller(_scenario(), "pid").config == ctrl.config
+
+
+@pytest.mark.parametrize("bounds, words", [
+    ({}, "u_min/u_max: the PID takes its plane limit from these bounds: expected a finite bound, got none"),
+    ({"u_min": 0.0, "u_max": 0.4}, "u_min/u_max: the PID takes its plane limit min(|u_min|, |u_max|)"),
+])
+def test_plane_limits_the_mpc_file_cannot_give_are_named_there(bounds, words) -> None:
+    """An MPC configuration without a usable plane bound: the error names that file and its
+    keys (not the PID's own, which the user never wrote)."""
+    mpc_cfg = MPCConfig.from_mapping({"Ts": 0.2, "p": 10, "m": 2, **bounds}, source="ctrl.toml")
+    with pytest.raises(ConfigError) as err:
+        PIDConfig().with_plane_limits(mpc_cfg)
+    assert str(err.value).startswith("ctrl.toml: ") and words in str(err.value), str(err.value)

@@ -9,14 +9,13 @@ lavapipe, ``apt install mesa-vulkan-drivers``); without one these tests are skip
 
 from __future__ import annotations
 
-import socket
 import struct
 from pathlib import Path
 
 import pytest
 import rerun as rr
 
-from auvsim.results.recording import TIMELINE, rerun_executable
+from auvsim.results.recording import TIMELINE, free_port, place_cursor, rerun_executable
 
 FIRST_MANOEUVRE_S = 10.0  # experiments/configs/depth_change.toml: the first reference step
 
@@ -26,9 +25,7 @@ def headless_viewer():
     """A headless Rerun viewer on a free port, or a skip naming why none can run here."""
     if not hasattr(rr, "Viewer"):
         pytest.skip(f"rerun-sdk {rr.__version__} has no rr.Viewer (viewer control needs 0.47)")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
+    port = free_port()
     viewer = rr.Viewer.spawn(headless=True, port=port, hide_welcome_screen=True, executable_path=rerun_executable())
     try:
         viewer.get_state()
@@ -95,3 +92,24 @@ def test_view_run_without_a_recording_is_one_line_exit_2(tmp_path: Path, experim
     assert experiment_script("view_run").main([str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "recording.rrd" in err[0] and str(tmp_path / "empty") in err[0], err
+
+
+# ---------------------------------------------------------------- without a viewer
+def test_placing_the_cursor_where_no_viewer_answers_returns_a_reason(free_port) -> None:
+    """Optional: a run streamed to a viewer that went away must not fail on it."""
+    reason = place_cursor(f"rerun+http://127.0.0.1:{free_port()}/proxy", FIRST_MANOEUVRE_S)
+    assert isinstance(reason, str) and "127.0.0.1" in reason
+
+
+@pytest.mark.parametrize("url, code, words", [
+    ("http://127.0.0.1:1/x", 2, "--url http://127.0.0.1:1/x"),    # malformed: bad input
+    ("rerun+http://127.0.0.1:{port}/proxy", 1, "the Rerun viewer at"),  # nothing listens there
+])
+def test_view_run_with_a_bad_or_dead_url_is_one_line(tmp_path: Path, experiment_script, free_port, url, code,
+                                                     words, capsys: pytest.CaptureFixture[str]) -> None:
+    rrd = tmp_path / "r.rrd"
+    rrd.write_bytes(b"")  # never read: the URL fails first
+    url = url.format(port=free_port())
+    assert experiment_script("view_run").main([str(rrd), "--url", url]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err

@@ -60,7 +60,7 @@ import rerun as rr  # noqa: E402
 import rerun.blueprint as rrb  # noqa: E402
 
 from auvsim.plant import frames
-from auvsim.cli import RunFailed
+from auvsim.cli import InputError, RunFailed
 from auvsim.sim.closed_loop import RunResult
 from auvsim.results.metrics import Bounds
 from auvsim.plant.drawing import Shape, ShapeKind, VehicleDrawing  # noqa: F401  (drawn here)
@@ -251,7 +251,7 @@ def place_cursor(viewer_url: str, time_s: float) -> str | None:
         return f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)"
     try:
         viewer_cls.connect(viewer_url).set_time(TIMELINE, duration=float(time_s), play_state="paused")
-    except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001  optional: whatever the bindings raise, the run goes on
         if "Unimplemented" in str(exc):  # a Rerun server, not a viewer
             return f"{viewer_url} is a Rerun server, not a viewer; experiments/view_run.py places it"
         return f"no viewer control at {viewer_url}: {_last_error_line(str(exc))}"
@@ -283,46 +283,63 @@ def view_recordings(paths: Sequence[Path], cursor_s: float | None, url: str | No
     (at most ``timeout_s``) until every file is loaded before placing the cursor.
     Raises :class:`ViewerError` when no viewer can be started or reached.
     """
-    viewer_cls = getattr(rr, "Viewer", None)
-    if viewer_cls is None:
-        raise ViewerError(f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)")
     headless = screenshot is not None and url is None
+    viewer, url = _viewer(url, headless)
     try:
-        if url is not None:
-            viewer = viewer_cls.connect(url)
-        else:
-            port = free_port()
-            viewer = viewer_cls.spawn(headless=headless, port=port, hide_welcome_screen=True,
-                                      detach_process=not headless, executable_path=rerun_executable())
-            url = f"rerun+http://127.0.0.1:{port}/proxy"
         store_ids = tuple(sid for p in paths for sid in viewer.open(str(Path(p).resolve())).store_ids)
-        state = _wait_loaded(viewer, len(paths), timeout_s)
+        state = _wait_loaded(viewer, store_ids, timeout_s)
         if cursor_s is not None:
-            viewer.set_time(TIMELINE, duration=float(cursor_s), play_state="paused")
+            for sid in store_ids or (None,):  # every opened recording (None: the viewer's active one)
+                viewer.set_time(TIMELINE, duration=float(cursor_s), play_state="paused", recording=sid)
             state = viewer.get_state()
         if screenshot is not None:
             time.sleep(2.0)  # the panels draw after the cursor moves; a software rasteriser is slow
             viewer.save_screenshot(str(screenshot))
     except (ConnectionError, RuntimeError, TimeoutError, OSError) as exc:
-        raise ViewerError(f"the Rerun viewer {'at ' + url if url else 'could not start'}: "
-                          f"{_last_error_line(str(exc))}") from None
+        raise ViewerError(f"the Rerun viewer at {url}: {_last_error_line(str(exc))}") from None
     finally:
-        if headless and "viewer" in locals():
+        if headless:
             viewer.quit()
-    active = next((r for r in state.recordings if r.store_id == state.active_recording), None)
+    # the first file's recording (the one the cursor is meant for), else the viewer's active one
+    wanted = store_ids[0] if store_ids else state.active_recording
+    active = next((r for r in state.recordings if r.store_id == wanted), None)
     at = None if active is None or active.current_time is None else active.current_time * 1e-9
     return ViewedRecordings(url, store_ids, None if active is None else active.current_timeline, at)
 
 
-def _wait_loaded(viewer: Any, n_files: int, timeout_s: float) -> Any:
-    """The viewer's state once ``n_files`` recordings are open and none is still loading."""
+def _viewer(url: str | None, headless: bool) -> tuple[Any, str]:
+    """A connection to the viewer at ``url``, or a viewer spawned on a free port of 127.0.0.1
+    (headless, or detached so it outlives the script), and its URL."""
+    viewer_cls = getattr(rr, "Viewer", None)
+    if viewer_cls is None:
+        raise ViewerError(f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)")
+    try:
+        if url is not None:
+            return viewer_cls.connect(url), url
+        port = free_port()
+        return (viewer_cls.spawn(headless=headless, port=port, hide_welcome_screen=True,
+                                 detach_process=not headless, executable_path=rerun_executable()),
+                f"rerun+http://127.0.0.1:{port}/proxy")
+    except ValueError as exc:  # a malformed URL: bad input
+        raise InputError(f"--url {url}: {_last_error_line(str(exc))} "
+                         f"(expected rerun+http://HOST:PORT/proxy)") from None
+    except (ConnectionError, RuntimeError, TimeoutError, OSError) as exc:
+        where = f"at {url}" if url else "could not start"
+        raise ViewerError(f"the Rerun viewer {where}: {_last_error_line(str(exc))}") from None
+
+
+def _wait_loaded(viewer: Any, store_ids: Sequence[str], timeout_s: float) -> Any:
+    """The viewer's state once the recordings ``store_ids`` are open and none is still loading
+    (a viewer may hold other recordings already)."""
     t_end = time.monotonic() + timeout_s
     while True:
         state = viewer.get_state()
-        if len(state.recordings) >= n_files and not state.loading:
+        open_now = {r.store_id for r in state.recordings}
+        if all(s in open_now for s in store_ids) and not state.loading:
             return state
         if time.monotonic() > t_end:
-            raise TimeoutError(f"{len(state.recordings)} of {n_files} recordings loaded after {timeout_s:g} s")
+            n = sum(s in open_now for s in store_ids)
+            raise TimeoutError(f"{n} of {len(store_ids)} recordings loaded after {timeout_s:g} s")
         time.sleep(0.2)
 
 

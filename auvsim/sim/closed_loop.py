@@ -73,6 +73,10 @@ SIGNALS: tuple[str, ...] = (
 )
 
 
+#: Marks that no controller status has been seen yet (a status of None must not match it).
+_NO_STATUS = object()
+
+
 @dataclass
 class RunResult:
     """Everything a run recorded.
@@ -139,7 +143,7 @@ class _Recorder:
         self.innov = np.full((N, ny), np.nan)
         self.status_names: dict[int, str] = {}
         self._status_codes: dict[Any, int] = {}
-        self._last_status: Any = None
+        self._last_status: Any = _NO_STATUS  # None is a status to report, not 'none yet'
         self._last_code = -1
 
     def status_code(self, status: Any) -> int:

@@ -12,7 +12,6 @@ The controller always uses eq. 13 (that is the point of the study); only the pla
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -60,19 +59,11 @@ def controller_config(scenario: Scenario, variant: str | None = None) -> MPCConf
 def controller_bounds(cfg: MPCConfig, output_names: tuple[str, ...]) -> Bounds:
     """The symmetric physical bounds of a config, for metrics and plots (None if unbounded)."""
 
-    def sym(lo: Any, hi: Any, j: int = 0) -> float | None:
-        lo_v = float(np.ravel(lo)[j] if np.ndim(lo) else lo)
-        hi_v = float(np.ravel(hi)[j] if np.ndim(hi) else hi)
-        if math.isinf(hi_v) and math.isinf(lo_v):
-            return None
-        return min(abs(lo_v), abs(hi_v))
-
     theta = None
-    if "theta" in output_names:
-        j = output_names.index("theta")
-        theta = sym(cfg.y_min, cfg.y_max, j) if np.ndim(cfg.y_max) <= 1 else None
-    return Bounds(delta_rad=sym(cfg.u_min, cfg.u_max), delta_rate_rad_s=sym(cfg.rate_min, cfg.rate_max),
-                  theta_rad=theta)
+    if "theta" in output_names and np.ndim(cfg.y_max) <= 1:
+        theta = cfg.symmetric_bound("y_min", "y_max", output_names.index("theta"))
+    return Bounds(delta_rad=cfg.symmetric_bound("u_min", "u_max"),
+                  delta_rate_rad_s=cfg.symmetric_bound("rate_min", "rate_max"), theta_rad=theta)
 
 
 def physical_bounds(scenario: Scenario, output_names: Sequence[str]) -> Bounds:
