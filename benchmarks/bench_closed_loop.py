@@ -136,7 +136,7 @@ class _Cases:
 
     def recorder(self, tmp: str) -> Recorder:
         rec = Recorder(Path(tmp) / "r.rrd", duration_s=self.duration_s,
-                       first_manoeuvre_s=self.scenario.reference.steps[0][0])
+                       first_manoeuvre_s=self.scenario.reference.first_manoeuvre_s)
         rec.log_config(self.text)
         rec.log_static(self.drawing, self.bounds)
         return rec

@@ -69,8 +69,7 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
                        recording_name=f"compare_runs: {', '.join(results)}",
                        properties={"runs": ", ".join(str(p) for p in args.runs)},
                        duration_s=max(r.signals["t"][-1] + r.Ts for r in results.values() if r.n_samples),
-                       first_manoeuvre_s=(first.scenario.reference.steps[0][0]
-                                          if first.scenario.reference.steps else None))
+                       first_manoeuvre_s=first.scenario.reference.first_manoeuvre_s)
         rec.log_config(config_text({"compare_runs": {"runs": [str(p) for p in args.runs]}}),
                        about="# compare_runs\n\nThe first run is the reference; the others are lighter and thinner.")
         for label, result in results.items():

@@ -181,14 +181,14 @@ def _recorder(args: argparse.Namespace, out: Path, inp: _Inputs, kind: str) -> R
     labels = {"": inp.plant.name}
     if inp.reference is not None:
         labels[COMPARISON_PREFIX] = "eq. 13"
-    scenario, steps = inp.scenario, inp.scenario.reference.steps
+    scenario = inp.scenario
     return Recorder(
         out / "recording.rrd", prefixes=list(labels), labels=labels,
         live=live_sink_from_args(args), save=args.save,
         recording_name=f"depth_change: {kind} on {inp.plant.name}, {scenario.name}, seed {inp.seed}",
         properties={"plant": inp.plant.name, "controller": kind, "scenario": scenario.name,
                     "scenario_file": scenario.source, "seed": inp.seed, "out": str(args.out)},
-        duration_s=scenario.run.duration_s, first_manoeuvre_s=steps[0][0] if steps else None,
+        duration_s=scenario.run.duration_s, first_manoeuvre_s=scenario.reference.first_manoeuvre_s,
         track_exaggeration=track_exaggeration_of(scenario))
 
 

@@ -136,14 +136,13 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, dict[str, Any], dict[str, An
 def _recorder(args: argparse.Namespace, out: Path, scenario: Any, order: list[str], prefixes: dict[str, str],
               config: dict[str, Any]) -> Recorder:
     """The recording of both variants on one timeline, its configuration logged."""
-    steps = scenario.reference.steps
     recorder = Recorder(
         out / "recording.rrd", prefixes=list(prefixes.values()),
         labels={f"{n}/": f"{n} MPC" for n in order}, live=live_sink_from_args(args), save=args.save,
         recording_name=f"paper_reproduction: eq. 13 MPC on eq. 13, {scenario.name}, seed {args.seed}",
         properties={"plant": "paper", "controller": "mpc (constrained, unconstrained)", "scenario": scenario.name,
                     "scenario_file": scenario.source, "seed": args.seed, "out": str(args.out)},
-        duration_s=scenario.run.duration_s, first_manoeuvre_s=steps[0][0] if steps else None,
+        duration_s=scenario.run.duration_s, first_manoeuvre_s=scenario.reference.first_manoeuvre_s,
         track_exaggeration=track_exaggeration_of(scenario))
     if recorder.web_url:
         print(f"web viewer: {recorder.web_url}", file=sys.stderr, flush=True)

@@ -42,8 +42,9 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
     files, first_manoeuvre = zip(*(recording_of(p) for p in args.runs), strict=True)
     cursor_s = args.at if args.at is not None else first_manoeuvre[0]
     viewed = view_recordings(list(files), cursor_s, url=args.url, screenshot=args.screenshot)
-    where = "not placed" if viewed.cursor_s is None else f"at t = {viewed.cursor_s:g} s ({viewed.cursor_timeline})"
-    print(f"opened {len(viewed.store_ids)} recording(s) in the viewer at {viewed.viewer_url}; cursor {where}, paused")
+    where = ("cursor not placed (the run has no reference step: give --at)" if cursor_s is None
+             else f"cursor at t = {viewed.cursor_s:g} s ({viewed.cursor_timeline}), paused")
+    print(f"opened {len(viewed.store_ids)} recording(s) in the viewer at {viewed.viewer_url}; {where}")
     if args.screenshot is not None:
         print(f"screenshot: {args.screenshot}")
     return 0

@@ -77,6 +77,12 @@ class ReferenceSpec:
     initial_depth_m: float = field(default=20.0, metadata=rule(0.0, 1e4))
     steps: tuple[tuple[float, float], ...] = ((10.0, 30.0), (80.0, 25.0))
 
+    @property
+    def first_manoeuvre_s(self) -> float | None:
+        """Time of the first reference step, s (None without steps): where a recording's
+        time cursor opens."""
+        return float(self.steps[0][0]) if self.steps else None
+
 
 @dataclass(frozen=True)
 class PlantSpec:

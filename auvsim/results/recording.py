@@ -246,11 +246,11 @@ def place_cursor(viewer_url: str, time_s: float) -> str | None:
     ``experiments/view_run.py`` does it for a recording opened later. Returns None when
     done, else the reason in a few words (no viewer answers there, an older rerun-sdk).
     """
-    viewer_cls = getattr(rr, "Viewer", None)
-    if viewer_cls is None:
-        return f"rerun-sdk {rr.__version__} has no viewer control (rr.Viewer needs 0.47 or later)"
     try:
-        viewer_cls.connect(viewer_url).set_time(TIMELINE, duration=float(time_s), play_state="paused")
+        viewer, _ = _viewer(viewer_url, headless=False)
+        viewer.set_time(TIMELINE, duration=float(time_s), play_state="paused")
+    except (InputError, ViewerError) as exc:  # no viewer control there, or an older rerun-sdk
+        return str(exc)
     except Exception as exc:  # noqa: BLE001  optional: whatever the bindings raise, the run goes on
         if "Unimplemented" in str(exc):  # a Rerun server, not a viewer
             return f"{viewer_url} is a Rerun server, not a viewer; experiments/view_run.py places it"
@@ -1058,10 +1058,9 @@ def write_runs(
     results = dict(results)
     durations = [r.scenario.run.duration_s for r in results.values()]
     first = next(iter(results.values()), None)
-    steps = first.scenario.reference.steps if first is not None else ()
     rec = Recorder(path, prefixes=list(results), labels=labels, recording_name=recording_name, properties=properties,
                    duration_s=max(durations) if durations else None,
-                   first_manoeuvre_s=steps[0][0] if steps else None,
+                   first_manoeuvre_s=first.scenario.reference.first_manoeuvre_s if first is not None else None,
                    track_exaggeration=track_exaggeration_of(first) if first is not None else 1)
     rec.log_config(config_toml, about)
     for prefix, result in results.items():

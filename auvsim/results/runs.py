@@ -158,7 +158,7 @@ def recording_of(path: Path | str) -> tuple[Path, float | None]:
     if not isinstance(table, Mapping):
         return rrd, None
     try:
-        steps = scenario_from_mapping(table, source=f"{config_path} [scenario]").reference.steps
+        reference = scenario_from_mapping(table, source=f"{config_path} [scenario]").reference
     except ScenarioError as exc:
         raise InputError(f"{config_path}: no valid [scenario] table: {exc}") from None
-    return rrd, (float(steps[0][0]) if steps else None)
+    return rrd, reference.first_manoeuvre_s
