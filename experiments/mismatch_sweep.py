@@ -3,7 +3,7 @@
 Usage::
 
     python experiments/mismatch_sweep.py --config experiments/configs/studies/smoke.toml --out runs/smoke
-        [--workers N | --scheduler tcp://HOST:8786 [--connect-timeout S]] [--batch B]
+        [--workers N | --scheduler tcp://HOST:8786 [--connect-timeout S] [--no-worker-timeout S]] [--batch B]
         [--max-runs K] [--retry-failed] [--new-generation] [--max-plan N]
         [--dry-run] [--summarize-only] [--no-progress]
 
@@ -20,8 +20,10 @@ controller is flown to time it) and creates nothing. ``--max-plan N`` raises the
 guard (default 200,000 runs). ``--summarize-only`` rewrites the outputs from the stored
 records and never flies a run.
 
-Exit status: 0 complete, 2 bad input (study, options, output folder, scheduler, version),
-3 incomplete (``--max-runs``), 130 interrupted by SIGINT, 143 by SIGTERM.
+Exit status: 0 complete, 2 bad input (study, options, output folder, scheduler, version)
+or a Dask cluster with no worker connected for ``--no-worker-timeout`` seconds (default an
+hour; the finished runs are stored), 3 incomplete (``--max-runs``), 130 interrupted by
+SIGINT, 143 by SIGTERM.
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="local worker processes (default: all cores)")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
     ap.add_argument("--connect-timeout", type=_seconds, default=10.0, help="seconds to wait for the scheduler")
+    ap.add_argument("--no-worker-timeout", type=_seconds, default=3600.0,
+                    help="with --scheduler: stop (resumable) after this many seconds with no worker connected")
     ap.add_argument("--max-runs", type=_int_at_least(0), default=None, help="run at most this many missing runs now")
     ap.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
     ap.add_argument("--new-generation", action="store_true",
@@ -106,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         report = run_sweep(study, args.out, workers=args.workers, scheduler=args.scheduler, max_runs=args.max_runs,
                            progress=not args.no_progress, retry_failed=args.retry_failed, batch=args.batch, argv=cmd,
                            new_generation=args.new_generation, max_plan=max_plan, specs=specs,
-                           connect_timeout_s=args.connect_timeout)
+                           connect_timeout_s=args.connect_timeout, no_worker_timeout_s=args.no_worker_timeout)
     except (StudyError, SweepError, VersionMismatch, StoreError, ConnectionError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -15,13 +15,14 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from auvsim.study import ResultStore, RunStatus, VersionMismatch, load_study, run_sweep
-from auvsim.study.execute import DaskExecutor, RunContext, execute_run
+from auvsim.study.execute import DaskExecutor, NoWorkers, RunContext, _WorkerWatch, execute_run
 
 from auvsim.paths import EXPERIMENTS_DIR, REPO_ROOT
 from auvsim.study.version import current_version
@@ -49,7 +50,15 @@ def dask_config():
     dask = pytest.importorskip("dask")
     pytest.importorskip("distributed")
     # One retry by the scheduler per lost task (default 3): the executor adds its own bound.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # LocalCluster (a SpecCluster) hard-closes a worker's nanny for good when, 15 s
+    # (``distributed.deploy.lost-worker-timeout``) after the worker left the scheduler, no
+    # worker of that name is connected at that instant: with workers segfaulting again and
+    # again, a restart is often in progress then, so the cluster dwindles to no worker at all
+    # and the sweep would wait for one forever (seen in CI; reproduced with two workers and a
+    # segfaulting task, stuck after 6 to 19 tasks, never in 203 with the timeout raised).
+    # That is the local cluster's bookkeeping, not what the tests are about: keep the nannies.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.deploy.lost-worker-timeout": "1h"}):
         yield
 
 
@@ -118,6 +127,43 @@ def test_dask_worker_of_another_version_refuses_to_run(tmp_path: Path) -> None:
         with pytest.raises(VersionMismatch, match="numpy: 0.0 ->"):
             list(ex.run(study.expand(), ctx))
         ex.close()
+
+
+def test_a_cluster_without_workers_stops_the_sweep_resumably(tmp_path: Path) -> None:
+    """No worker connected for no_worker_timeout_s: NoWorkers (a ConnectionError naming the
+    scheduler and the timeout) after about that time, the folder kept; the same study then
+    resumes and completes elsewhere."""
+    distributed = pytest.importorskip("distributed")
+    study = load_study(_study(tmp_path, seeds=1, duration=4.0))
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        ex = DaskExecutor(client, no_worker_timeout_s=1.5)
+        t0 = time.monotonic()
+        with pytest.raises(NoWorkers, match=r"no Dask worker connected to \S+://\S+ for \d+ s with \d+ task\(s\) "
+                                            r"left \(no_worker_timeout_s = 1.5\)"):
+            run_sweep(study, out, executor=ex, progress=False, outputs=False)
+        waited = time.monotonic() - t0
+    assert 1.5 <= waited < 15.0
+    assert issubclass(NoWorkers, ConnectionError)  # the command line's exit status 2
+    assert out.is_dir() and not _stored(out)
+    report = run_sweep(study, out, workers=1, progress=False, outputs=False)
+    assert report.complete and report.n_run == len(study.expand())
+    with pytest.raises(ValueError, match="no_worker_timeout_s = 0"):
+        DaskExecutor(client, no_worker_timeout_s=0)
+
+
+def test_waiting_for_workers_warns_once_per_outage() -> None:
+    watch = _WorkerWatch(None, "tcp://h:8786")       # no timeout: waits forever, but says so
+    watch.warn_after_s = 0.0
+    with pytest.warns(UserWarning, match=r"no Dask worker connected to tcp://h:8786 for \d+ s; waiting$"):
+        watch.check(0, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        watch.check(0, 3)                            # once per outage
+        watch.check(2, 3)                            # a worker: the outage is over
+    with pytest.warns(UserWarning):
+        watch.check(0, 3)                            # the next outage warns again
 
 
 def test_unreachable_scheduler_is_a_named_error_before_the_folder_exists(tmp_path: Path) -> None:

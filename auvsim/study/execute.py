@@ -26,7 +26,10 @@ exactly one record per planned run unless interrupted; ``close()`` stops what is
   blamed only if it sat beside a crashing run in all max_attempts x (allowed-failures + 1)
   deaths.) Each task first checks that the worker runs the driver's
   version (:func:`auvsim.study.version.check_worker_version`); a mismatch stops the sweep
-  with :class:`~auvsim.study.version.VersionMismatch`.
+  with :class:`~auvsim.study.version.VersionMismatch`. A cluster with no worker connected
+  for ``no_worker_timeout_s`` while runs remain stops the sweep with :class:`NoWorkers`
+  (a ``ConnectionError``; the finished runs are stored, the same command resumes), with a
+  warning after the first minute, instead of waiting forever.
 
 Caches: each worker (thread) keeps built plants and controllers keyed by everything their
 factories read. The plant key is the whole scenario except the sections no plant factory
@@ -47,6 +50,7 @@ import socket
 import threading
 import time
 import traceback
+import warnings
 from collections import deque
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -384,6 +388,38 @@ class PoolExecutor:
             self._pool = None
 
 
+class NoWorkers(ConnectionError):
+    """The Dask cluster had no worker connected for ``no_worker_timeout_s`` while runs remained."""
+
+
+class _WorkerWatch:
+    """Times how long a cluster has had no worker thread connected while tasks remain: a
+    warning after ``warn_after_s``, :class:`NoWorkers` after ``timeout_s`` (None: never)."""
+
+    warn_after_s = 60.0
+
+    def __init__(self, timeout_s: float | None, scheduler: str) -> None:
+        self.timeout_s = timeout_s
+        self.scheduler = scheduler
+        self._since = time.monotonic()    # the last moment a worker was seen connected
+        self._warned = False
+
+    def check(self, threads: int, n_left: int) -> None:
+        now = time.monotonic()
+        if threads > 0 or n_left == 0:
+            self._since, self._warned = now, False
+            return
+        idle = now - self._since
+        if self.timeout_s is not None and idle >= self.timeout_s:
+            raise NoWorkers(f"no Dask worker connected to {self.scheduler} for {idle:.0f} s with {n_left} "
+                            f"task(s) left (no_worker_timeout_s = {self.timeout_s:g}): the finished runs are "
+                            f"stored; run the same command again once workers are connected")
+        if not self._warned and idle >= min(self.warn_after_s, self.timeout_s or math.inf):
+            self._warned = True
+            warnings.warn(f"no Dask worker connected to {self.scheduler} for {idle:.0f} s; waiting"
+                          + (f" up to {self.timeout_s:g} s" if self.timeout_s is not None else ""), stacklevel=2)
+
+
 class DaskExecutor:
     """A Dask cluster (see module docstring).
 
@@ -394,15 +430,23 @@ class DaskExecutor:
         min_in_flight: tasks kept submitted even when no worker is connected (an adaptive
             cluster scales on pending tasks).
         connect_timeout_s: how long to wait for the scheduler.
+        no_worker_timeout_s: how long the cluster may have no worker connected while runs
+            remain before the sweep stops with :class:`NoWorkers` (None: wait forever). An
+            adaptive cluster that starts empty, or a job queue still allocating workers,
+            counts as none connected.
     """
 
     def __init__(self, scheduler: Any, batch: int = 1, max_attempts: int = 3, min_in_flight: int = 4,
-                 connect_timeout_s: float = 10.0) -> None:
+                 connect_timeout_s: float = 10.0, no_worker_timeout_s: float | None = 3600.0) -> None:
         from distributed import Client
 
         self.batch = max(1, int(batch))
         self.max_attempts = max(1, int(max_attempts))
         self.min_in_flight = max(1, int(min_in_flight))
+        if no_worker_timeout_s is not None and not no_worker_timeout_s > 0:
+            raise ValueError(f"no_worker_timeout_s = {no_worker_timeout_s}: must be > 0 seconds, or None")
+        self.no_worker_timeout_s = no_worker_timeout_s
+        self._address = scheduler if isinstance(scheduler, str) else None
         self._own = not isinstance(scheduler, Client)
         if self._own:
             try:
@@ -433,9 +477,11 @@ class DaskExecutor:
 
         queue: deque[tuple[list[PlannedRun], int]] = deque((b, 1) for b in _batches(specs, self.batch))
         futs = self._futures
+        watch = _WorkerWatch(self.no_worker_timeout_s, self._scheduler_name())
         try:
             while queue or futs:
                 self._fill(queue, ctx)
+                watch.check(self._threads, len(queue) + len(futs))
                 try:  # wake at least once a second to follow the workers connected now
                     done = wait(list(futs), timeout=1.0, return_when="FIRST_COMPLETED").done
                 except TimeoutError:
@@ -443,6 +489,11 @@ class DaskExecutor:
                 yield from self._collect(list(done), queue, ctx)
         finally:
             self._cancel()
+
+    def _scheduler_name(self) -> str:
+        """The scheduler's address, for messages."""
+        addr = self._address or getattr(self.client.scheduler, "address", None)
+        return str(addr) if addr else "the scheduler"
 
     def _fill(self, queue: deque[tuple[list[PlannedRun], int]], ctx: RunContext) -> None:
         """Submit from ``queue`` until twice the threads connected now are in flight (at
@@ -516,10 +567,11 @@ class DaskExecutor:
 
 
 def make_executor(workers: int | None, scheduler: Any, batch: int, n_todo: int,
-                  connect_timeout_s: float = 10.0) -> Executor:
+                  connect_timeout_s: float = 10.0, no_worker_timeout_s: float | None = 3600.0) -> Executor:
     """The executor for a sweep: Dask with a scheduler, else a pool (serial for one worker)."""
     if scheduler is not None:
-        return DaskExecutor(scheduler, batch=batch, connect_timeout_s=connect_timeout_s)
+        return DaskExecutor(scheduler, batch=batch, connect_timeout_s=connect_timeout_s,
+                            no_worker_timeout_s=no_worker_timeout_s)
     n = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
     if n == 1 or n_todo <= 1:
         return SerialExecutor()

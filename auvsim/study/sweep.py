@@ -158,6 +158,7 @@ def run_sweep(
     specs: Sequence[PlannedRun] | None = None,
     connect_timeout_s: float = 10.0,
     executor: Any = None,
+    no_worker_timeout_s: float | None = 3600.0,
 ) -> SweepReport:
     """Run (or resume) ``study`` into ``out_dir`` and write its outputs.
 
@@ -183,6 +184,9 @@ def run_sweep(
         connect_timeout_s: how long to wait for a Dask scheduler given as an address.
         executor: an :class:`~auvsim.study.execute.Executor` to use instead of the one
             ``workers`` / ``scheduler`` make (closed at the end).
+        no_worker_timeout_s: with ``scheduler``, how long the cluster may have no worker
+            connected while runs remain before the sweep stops with
+            :class:`~auvsim.study.execute.NoWorkers` (None: wait forever).
 
     Returns:
         A :class:`SweepReport`. Interruptions (``KeyboardInterrupt`` or an exception from
@@ -195,7 +199,7 @@ def run_sweep(
     check_out_dir(out)
     version = current_version(study.controller_files)
     if executor is None:
-        executor = make_executor(workers, scheduler, batch, len(specs), connect_timeout_s)
+        executor = make_executor(workers, scheduler, batch, len(specs), connect_timeout_s, no_worker_timeout_s)
     lock, created = _open_folder(out, executor)
     try:
         store = ResultStore(out, writable=True)
