@@ -59,7 +59,16 @@ from .model import LinearModel
 from .qp import CondensedQP, build_condensed_qp
 from .types import KKT_TOL, ControlStep, QPStatus
 
-__all__ = ["MPC", "AnalyticMPC"]
+try:
+    from . import _stepcore       # the compiled step (mpc/_stepcore.c), built by pip install
+except ImportError:               # pragma: no cover - a checkout whose extension is not built
+    _stepcore = None
+
+__all__ = ["MPC", "AnalyticMPC", "STEP_CORES"]
+
+#: The implementations of a step: "compiled" (mpc/_stepcore.c, the default where it is built)
+#: and "python" (this module's code, the reference the compiled one is tested against).
+STEP_CORES = ("compiled", "python")
 
 _F8 = np.dtype(np.float64)
 _new = object.__new__
@@ -76,11 +85,13 @@ _ST_FB = QPStatus.SOLVED_EXACT_FALLBACK
 class _Base:
     """Estimator, inputs, plan and record shared by MPC and AnalyticMPC."""
 
-    def __init__(self, model: LinearModel, config: MPCConfig) -> None:
+    def __init__(self, model: LinearModel, config: MPCConfig, step_core: str | None = None) -> None:
         if not isinstance(config, MPCConfig):
             raise TypeError("config: expected an MPCConfig")
         if not isinstance(model, LinearModel):
             raise TypeError("model: expected a LinearModel")
+        self.step_core: str = _step_core_name(step_core)
+        self._core = None                         # bound at the end of the subclass's __init__
         self.config = config
         self.Ts: float = config.Ts
         if model.Ts is None or abs(model.Ts - config.Ts) > 1e-12:
@@ -184,6 +195,8 @@ class _Base:
         self._wu[:] = self._u_prev
         self.estimator.reset(x0)
         self._reset_solver()
+        if self._core is not None:
+            self._core.set_pending(self.estimator.init_pending)
 
     def _check_start_input(self, u0: np.ndarray) -> None:
         """Refuse a start no first move can bring inside a hard input bound.
@@ -344,6 +357,51 @@ class _Base:
         else:
             np.add(self._wu, self._z[:self.nu], self._u_prev)
 
+    # ------------------------------------------------------------------ the compiled step
+    def _bind_core(self) -> None:
+        """Bind the compiled step (mpc/_stepcore.c) to this controller's buffers, once."""
+        if self.step_core == "compiled":
+            assert _stepcore is not None
+            self._core = _stepcore.Core(self._core_spec())
+
+    def _core_spec(self) -> dict:
+        """What mpc/_stepcore.c reads: sizes, offsets into s, the buffers it writes (s, the
+        estimator's prior), the maps of the steps (transposed: column-major), the record's
+        type and its slot descriptors."""
+        qp, est = self.qp, self.estimator
+        stateful = self._prior is not None
+        spec = dict(
+            ny=self.ny, nx=self.nx, nxa=self.nxa, nu=self.nu, nw=qp.nw, nz=qp.nz, nc=qp.nc, nm=qp.n_moves,
+            nk=self._K.shape[0], p=self.p, o_e=self._o_e, o_w=self._o_w, o_z=self._o_z, o_u=self._o_u,
+            o_k=self._o_u + self.nu, w_r=qp.w_r.start, nr=qp.w_r.stop - qp.w_r.start, w_v=qp.w_v.start,
+            nvv=qp.w_v.stop - qp.w_v.start, nv=self.nv, w_u=qp.w_u.start,
+            full_state=self._full_state, stateful=stateful, rprev=self._rprev, vprev=self._vprev,
+            pending=est.init_pending, s=self._s, KT=_cm(self._K),
+            scratch=np.zeros(self.nxa + 2 * self.ny + qp.nz + qp.n_moves),
+            rec_type=_PlannedStep, layout=self._layout, copy=self._rec.copy,
+            st_solved=_ST_SOLVED, st_unc=_ST_UNC, st_fb=_ST_FB,
+            d_r=_PlannedStep._r, d_l=_PlannedStep._l, d_plan=_PlannedStep._plan, d_m=_PlannedStep._m,
+            analytic=True, certify=False, slack=False, clip=False, s_eps=0.0, slack_row=-1,
+            g0=0, l0=0, c0=0, nck=0, nb=0)
+        if self._full_state:
+            spec["CT"] = _cm(est.Ca)
+        else:
+            spec["McT"] = _cm(est.correction_map)
+        if stateful:
+            spec.update(prior=self._prior, TxT=_cm(self._Tx))
+        return spec
+
+    def _core_step(self, y_meas, r_preview, v_preview, x_meas):
+        """The compiled step: its record, or True when a QP is to be solved (MPC). Inputs off
+        its path (other dtypes or shapes, non-finite values, the first step after a reset
+        without x0) are loaded and checked by :meth:`_load`, with its errors."""
+        core = self._core
+        rec = core.step(y_meas, r_preview, v_preview, x_meas)
+        if rec is None:
+            self._load(y_meas, r_preview, v_preview, x_meas)
+            rec = core.resume(self.estimator.init_pending)
+        return rec
+
 
 class _RecordLayout:
     """Where a step record's arrays sit in its copy r = [e; w; z; u] of the controller's
@@ -412,6 +470,24 @@ class _PlannedStep(ControlStep):
         return ControlStep, tuple(getattr(self, f.name) for f in dataclasses.fields(ControlStep))
 
 
+def _step_core_name(step_core: str | None) -> str:
+    """The step implementation a controller uses (STEP_CORES): None means "compiled" where the
+    extension is built, else "python"."""
+    if step_core is None:
+        return "python" if _stepcore is None else "compiled"
+    if step_core not in STEP_CORES:
+        raise ValueError(f"step_core: must be one of {STEP_CORES} or None, got {step_core!r}")
+    if step_core == "compiled" and _stepcore is None:
+        raise ValueError("step_core: 'compiled' needs the extension mpc._stepcore, which is not built here "
+                         "(pip install -e . builds it)")
+    return step_core
+
+
+def _cm(M: np.ndarray) -> np.ndarray:
+    """M column-major (its transpose, C-contiguous float64), as mpc/_stepcore.c reads maps."""
+    return np.ascontiguousarray(np.asarray(M, dtype=np.float64).T)
+
+
 def _fill(buf: np.ndarray, rows: np.ndarray, preview: bool, p: int) -> None:
     """Write the (rows, n) samples into w's slot ``buf``: with preview the first p rows (fewer:
     the last one held to the horizon's end), without it the first row alone (held by the QP)."""
@@ -455,6 +531,11 @@ class MPC(_Base):
         config: MPCConfig.
         backend: overrides ``config.backend``: "daqp" (default, exact dual active set),
             "osqp" (ADMM, sparse) or "dense" (the in-project reference, slow).
+        step_core: "compiled" (mpc/_stepcore.c: the step's arithmetic in C, the solver still
+            called through its Python package), "python" (this module's code, the reference
+            implementation), or None (default): "compiled" where the extension is built, else
+            "python". Both give the same statuses, counts and errors, and values equal to
+            rounding (tests/test_mpc_stepcore.py); ``self.step_core`` says which runs.
 
     ``step(y_meas (ny,), r_preview, v_preview, x_meas) -> ControlStep``:
         y_meas: (ny,) measured outputs y(k) (model.output_names order; m, rad).
@@ -466,12 +547,13 @@ class MPC(_Base):
         x_meas: (nx,) measured state, required with ``estimator = "full_state"``.
     """
 
-    def __init__(self, model: LinearModel, config: MPCConfig, backend: str | None = None) -> None:
+    def __init__(self, model: LinearModel, config: MPCConfig, backend: str | None = None,
+                 step_core: str | None = None) -> None:
         name = config.backend if backend is None else backend
         if backend is not None and not isinstance(backend, str):
             raise ValueError(f"backend: must be a backend name, got {backend!r}")
         self.backend = name
-        super().__init__(model, config)
+        super().__init__(model, config, step_core)
         qp = self.qp
         nm = qp.n_moves
         nglu = qp.nz + 2 * qp.nc
@@ -519,6 +601,19 @@ class MPC(_Base):
         self._hard0_f = tuple(float(b[0]) for b in self._hard0) if self.nu == 1 else None
         self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
+        self._bind_core()
+
+    def _core_spec(self) -> dict:
+        qp = self.qp
+        Ms, Mp, Mpb, pos = self._kkt.maps
+        spec = super()._core_spec()
+        spec.update(
+            analytic=False, certify=self._certify, slack=self._slack_row >= 0, clip=True,
+            s_eps=float(self._s_eps), slack_row=self._slack_row, g0=qp.g_rows.start, l0=qp.l_rows.start,
+            c0=qp.nz + 2 * qp.nc, nck=self._c.size, nb=Mpb.shape[0], NmT=_cm(self._Nm), HmT=_cm(self._Hm),
+            MsT=_cm(Ms), Mp=np.ascontiguousarray(Mp), MpbT=_cm(Mpb), v_kkt=np.zeros(Mpb.shape[0]), w_qp=np.zeros(qp.nw),
+            pos=np.asarray(pos, dtype=np.int32), hard=np.ascontiguousarray(np.vstack(self._hard0), dtype=np.float64))
+        return spec
 
     def _parameter_map(self) -> np.ndarray:
         """K with K w = [g; l; u; c]: the QP's vectors (mpc.qp) and c, the rows' violations by
@@ -552,6 +647,17 @@ class MPC(_Base):
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
         """One sample; see the class docstring. The returned arrays are not shared."""
+        if self._core is None:
+            return self._step_python(y_meas, r_preview, v_preview, x_meas)
+        rec = self._core_step(y_meas, r_preview, v_preview, x_meas)
+        if rec is True:                                # step 4b: the solver, from Python
+            status, iters, t_solve, kkt, n_active = self._solve_qp(self._g, self._l, self._u)
+            return self._core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
+        return rec
+
+    def _step_python(self, y_meas: np.ndarray, r_preview: np.ndarray, v_preview: np.ndarray | None,
+                     x_meas: np.ndarray | None) -> ControlStep:
+        """The reference implementation of :meth:`step` (``step_core = "python"``)."""
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
         self._qp_vectors(self._w, self._k)              # [g; l; u; c] = K w
@@ -568,6 +674,8 @@ class MPC(_Base):
     def _verify(self, sol: QPSolution, g: np.ndarray) -> tuple[float, int]:
         """Load the answer into s's y and z slots; its KKT residual and its number of
         active constraint rows (the eps >= 0 row not counted)."""
+        if self._core is not None:
+            return self._core.verify(sol.x, sol.y)
         self._y[:] = sol.y
         self._z[:] = sol.x
         kkt, active = self._kkt.residual(self._s_kkt, g)
@@ -582,6 +690,12 @@ class MPC(_Base):
         s (see the module docstring, step 4); a status that is not ok means hold."""
         if self._certify and (not self._c.size or self._c_item(self._c_argmax()) <= 0.0):
             return self._certified(g)
+        return self._solve_qp(g, l, u)
+
+    def _solve_qp(self, g: np.ndarray, l: np.ndarray, u: np.ndarray
+                  ) -> tuple[QPStatus, int, float, float, int]:
+        """Step 4b, the QP the certificate did not answer: the primary backend, verified, or
+        the exact solvers (:meth:`_fall_back`)."""
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
         if sol.outcome is _SOLVED:
@@ -643,8 +757,11 @@ class MPC(_Base):
     def last_qp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(H, g, l, u) of the last QP (constraint matrix ``self.qp.A``; "none" = +-1e30),
         copies, for verification."""
-        if not self._stepped:
+        core = self._core
+        if not (self._stepped or (core is not None and core.stepped)):
             raise RuntimeError("last_qp: no step taken yet")
+        if core is not None:
+            core.compute_lu()                  # the compiled certified step leaves l, u for later
         return self.qp.H, self._g.copy(), self._l.copy(), self._u.copy()
 
 
@@ -655,11 +772,11 @@ class AnalyticMPC(_Base):
     ``gain = -(H_m^-1 K)[:nu]`` (eq. 10; the gains on the state estimate, u(k-1), the
     reference and the measured disturbance are the column blocks ``gain_x``, ``gain_u``,
     ``gain_r``, ``gain_v``). Constraints in the config are ignored; status UNCONSTRAINED.
-    ``step`` as :class:`MPC`'s.
+    ``step`` and ``step_core`` as :class:`MPC`'s.
     """
 
-    def __init__(self, model: LinearModel, config: MPCConfig) -> None:
-        super().__init__(model, config)
+    def __init__(self, model: LinearModel, config: MPCConfig, step_core: str | None = None) -> None:
+        super().__init__(model, config, step_core)
         qp = self.qp
         nm = qp.n_moves
         Kmoves = -np.linalg.solve(qp.H[:nm, :nm], qp.Kall[:nm])     # (nm, nw): dU = Kmoves w
@@ -669,6 +786,7 @@ class AnalyticMPC(_Base):
         self._K = np.ascontiguousarray(Kmoves)
         self._moves = self._K.dot                  # dU = Kmoves w (bound ndarray.dot)
         self._zm = self._z[:nm]
+        self._bind_core()
 
     @property
     def gain_x(self) -> np.ndarray:
@@ -693,6 +811,8 @@ class AnalyticMPC(_Base):
     def step(self, y_meas: np.ndarray, r_preview: np.ndarray,
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
+        if self._core is not None:
+            return self._core_step(y_meas, r_preview, v_preview, x_meas)
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
         self._moves(self._w, self._zm)

@@ -214,6 +214,19 @@ class KalmanEstimator:
         self._update(self._py, out)
 
     @property
+    def init_pending(self) -> bool:
+        """Whether the next :meth:`correct` first sets the prior from y (reset without x0)."""
+        return self._init_pending
+
+    @property
+    def correction_map(self) -> np.ndarray:
+        """(ny + nxa, nxa + ny) the measurement update's map [[-Ca, I], [I - M Ca, M]]:
+        [e; xa[k|k]] = map @ [xa[k|k-1]; y(k)] (read-only view)."""
+        v = self._Mc.view()
+        v.setflags(write=False)
+        return v
+
+    @property
     def prior_buffer(self) -> np.ndarray:
         """(nxa,) the prior xa[k+1|k] itself (not a copy): the controller writes its time
         update here (mpc.controller)."""
@@ -258,6 +271,8 @@ class FullStateEstimator:
 
     #: no prior to update (the controller skips its time update)
     prior_buffer = None
+    #: no prior to initialise from the first measurement
+    init_pending = False
 
     def set_prior(self, x: np.ndarray) -> None:  # stateless
         return None

@@ -95,6 +95,13 @@ class KKTCheck:
         w0 = nc + gap
         self.layout = (slice(0, nc), slice(w0, w0 + nw), slice(w0 + nw, w0 + nw + n))
 
+    @property
+    def maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
+        """(Ms, Mp, Mpb, pos): s -> H z + g + A' y; s[nc:] -> [A z - u; l - A z] (all sides)
+        and its bounded sides alone; side i -> its row of Mpb or -1 (the compiled twin of
+        :meth:`residual`, mpc/_stepcore.c, reads these)."""
+        return self._Ms, self._Mp, self._Mpb, list(self._pos)
+
     def residual(self, s: np.ndarray, g: np.ndarray) -> tuple[float, np.ndarray]:
         """(max(r_stat, r_prim, r_comp), indices of the rows with a nonzero dual) for the
         stacked s (see the class docstring); ``g`` (n,) is the QP's linear term (for the

@@ -1,0 +1,696 @@
+/* mpc._stepcore: the per-sample arithmetic of mpc.controller's MPC and AnalyticMPC in C.
+ *
+ * One Core object per controller, built once by mpc.controller (``_Base._bind_core``) from
+ * a dict of the controller's preallocated numpy arrays (bound through the buffer protocol:
+ * raw pointers, the buffers held until the core is freed) and of the record's Python type
+ * and status objects. A step then passes only the run-time arrays. The Python code of
+ * mpc.controller is the reference implementation: every loop here is the twin of a numbered
+ * step of its module docstring, and anything off the common path (a wrong shape, a dtype
+ * other than float64, a non-finite value, the first step after reset without x0) is handed
+ * back to that Python code (return None), which checks it and raises its own errors.
+ *
+ *   step(y, r, v, x)  the whole step when the inputs are float64 buffers of the right shape:
+ *                     estimator correction (2), w (3), K w and the certificate (4a) or the
+ *                     analytic moves, then (5-7); returns the record, True when a QP must
+ *                     be solved (Python calls the backend, then verify and finish), or None
+ *                     (nothing done: Python loads the inputs, then calls resume)
+ *   resume()          K w onwards after Python's load (same returns, never None)
+ *   verify(x, y)      the answer into s, its KKT residual (mpc.kkt) -> (kkt, n_active)
+ *   finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> the record
+ *                     (hold, 5, 6, 7), for a step on which a solver ran
+ *   set_pending(b)    whether the estimator initialises its prior on the next correction
+ *                     (then step returns None: Python's estimator does it)
+ *   compute_lu()      l and u of the last QP into s (the certified step skips them)
+ *   stepped           whether a step got as far as K w (for last_qp)
+ *
+ * Matrices arrive column-major (the transposes, C-contiguous): y = A x is a sum of columns
+ * scaled by x[j], j in order, which the compiler vectorises over the rows; every entry is
+ * summed in the order of a textbook dot product (numpy's BLAS may sum in another order: the
+ * results agree to rounding). No BLAS, no numpy C API.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#define NBUF 24
+
+typedef struct {
+    PyObject_HEAD
+    Py_buffer bufs[NBUF];
+    int nbufs;
+    PyObject *spec;                          /* the binding dict: keeps every object alive */
+    /* sizes and offsets (mpc.controller: s = [y (nc); e (ny); w (nw); z (nz); u (nu); k]) */
+    Py_ssize_t ny, nx, nxa, nu, nw, nz, nc, nm, nk, p;
+    Py_ssize_t o_e, o_w, o_z, o_u, o_k;      /* offsets in s */
+    Py_ssize_t w_r, nr, w_v, nvv, nv, w_u;   /* offsets in w and lengths */
+    Py_ssize_t g0, l0, c0, nck;              /* in k = K w: g, [l; u], c; the certificate's rows */
+    Py_ssize_t slack_row, nb, nskk;          /* KKT: eps >= 0 row, bounded sides, len [y..u] */
+    int analytic, full_state, stateful, rprev, vprev, certify, slack, clip;
+    int pending, stepped, lu_valid;
+    double s_eps, t0;
+    double *s, *prior;
+    const double *McT, *CT, *KT, *NmT, *HmT, *MsT, *Mp, *MpbT, *hard, *TxT;
+    double *scratch;                         /* [prior; y] and residual vectors */
+    double *v_kkt;                           /* the bounded sides' violations */
+    double *w_qp;                            /* the last QP's w, for its l and u on demand */
+    int *pos;                                /* side -> row of Mpb, or -1 */
+    PyObject *rec_type, *layout, *copy;      /* _PlannedStep, its _RecordLayout, s-view.copy */
+    PyObject *st_solved, *st_unc, *st_fb;
+    PyObject *d_r, *d_l, *d_plan, *d_m;      /* the record's slot descriptors */
+    PyObject *zero_i, *zero_f;
+} Core;
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);     /* time.perf_counter's clock on Linux */
+    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+/* ------------------------------------------------------------------ small kernels */
+
+/* y (nr) = A x with A given as AT (ncol x nr, C order): entry i summed over j in order. */
+static void mv(const double *AT, Py_ssize_t nr, Py_ssize_t ncol, const double *x, double *y)
+{
+    Py_ssize_t i, j;
+    if (ncol == 0) {
+        for (i = 0; i < nr; i++) y[i] = 0.0;
+        return;
+    }
+    {
+        const double x0 = x[0];
+        for (i = 0; i < nr; i++) y[i] = AT[i] * x0;
+    }
+    for (j = 1; j < ncol; j++) {
+        const double xj = x[j];
+        const double *a = AT + j * nr;
+        for (i = 0; i < nr; i++) y[i] += a[i] * xj;
+    }
+}
+
+/* The 2-norm with math.hypot's special values (an inf wins over a NaN), scaled by the
+ * largest entry (no overflow or underflow); math.hypot rounds differently, at the last bit. */
+static double norm2(const double *v, Py_ssize_t n)
+{
+    double mx = 0.0, acc = 0.0;
+    int nan = 0;
+    Py_ssize_t i;
+    for (i = 0; i < n; i++) {
+        double a = fabs(v[i]);
+        if (a != a) nan = 1;
+        else if (a > mx) mx = a;
+    }
+    if (isinf(mx)) return mx;
+    if (nan) return NAN;
+    if (mx == 0.0) return 0.0;
+    for (i = 0; i < n; i++) {
+        double q = v[i] / mx;
+        acc += q * q;
+    }
+    return mx * sqrt(acc);
+}
+
+/* ------------------------------------------------------------------ run-time arrays */
+
+/* A float64 buffer of 1 or 2 dimensions: 1 and ok, or 0 (no Python error left set). */
+static int get_f8(PyObject *o, Py_buffer *b)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_RECORDS_RO) < 0) {
+        PyErr_Clear();
+        return 0;
+    }
+    if (b->itemsize != 8 || b->format == NULL || strcmp(b->format, "d") != 0 || b->ndim < 1 || b->ndim > 2) {
+        PyBuffer_Release(b);
+        return 0;
+    }
+    return 1;
+}
+
+static inline double at1(const Py_buffer *b, Py_ssize_t i)
+{
+    return *(const double *)((const char *)b->buf + i * b->strides[0]);
+}
+
+static inline double at2(const Py_buffer *b, Py_ssize_t i, Py_ssize_t j)
+{
+    return *(const double *)((const char *)b->buf + i * b->strides[0] + j * b->strides[1]);
+}
+
+/* mpc.controller._fill: the (rows, n) samples of b (a 1-D b is one row) into dst (len
+ * p * n with preview, n without): with preview the first p rows, the last one held to the
+ * horizon's end; without it the first row alone. 0 when b's shape is not (n,) or (rows, n). */
+static int fill(const Py_buffer *b, Py_ssize_t n, int preview, Py_ssize_t p, double *dst)
+{
+    Py_ssize_t rows, i, j, k;
+    if (b->ndim == 1) {
+        if (b->shape[0] != n) return 0;
+        rows = 1;
+    } else {
+        if (b->shape[1] != n || b->shape[0] < 1) return 0;
+        rows = b->shape[0];
+    }
+    k = preview ? p : 1;
+    for (i = 0; i < k; i++) {
+        Py_ssize_t src = i < rows ? i : rows - 1;
+        for (j = 0; j < n; j++)
+            dst[i * n + j] = b->ndim == 1 ? at1(b, j) : at2(b, src, j);
+    }
+    return 1;
+}
+
+/* Step 2 (estimator correction) and 3 (r, v into w) from float64 buffers, then the finiteness
+ * test of Python's _load (the sum of [e; w; z]). 0: not this path (nothing persistent moved). */
+static int load_fast(Core *c, PyObject *yo, PyObject *ro, PyObject *vo, PyObject *xo)
+{
+    Py_buffer by, br, bv, bx;
+    double *s = c->s, *w = s + c->o_w, *e = s + c->o_e, sum = 0.0;
+    Py_ssize_t i, ny = c->ny;
+    int ok = 0;
+    if (c->pending || !get_f8(yo, &by)) return 0;
+    if (by.ndim != 1 || by.shape[0] != ny) goto release_y;
+    if (!get_f8(ro, &br)) goto release_y;
+    if (!fill(&br, ny, c->rprev, c->p, w + c->w_r)) goto release_r;
+    if (vo != Py_None) {
+        if (c->nv == 0 || !get_f8(vo, &bv)) goto release_r;
+        i = fill(&bv, c->nv, c->vprev, c->p, w + c->w_v);
+        PyBuffer_Release(&bv);
+        if (!i) goto release_r;
+    } else if (c->nv) {
+        memset(w + c->w_v, 0, (size_t)c->nvv * sizeof(double));
+    }
+    if (c->full_state) {                      /* [e; x] = [y - C x; x] */
+        if (xo == Py_None || !get_f8(xo, &bx)) goto release_r;
+        if (bx.ndim != 1 || bx.shape[0] != c->nx) {
+            PyBuffer_Release(&bx);
+            goto release_r;
+        }
+        for (i = 0; i < c->nx; i++) e[ny + i] = at1(&bx, i);
+        PyBuffer_Release(&bx);
+        mv(c->CT, ny, c->nx, e + ny, c->scratch);
+        for (i = 0; i < ny; i++) e[i] = at1(&by, i) - c->scratch[i];
+    } else {                                  /* [e; xa[k|k]] = Mc [xa[k|k-1]; y] */
+        double *py = c->scratch;
+        if (xo != Py_None) goto release_r;    /* Python checks (and ignores) it */
+        memcpy(py, c->prior, (size_t)c->nxa * sizeof(double));
+        for (i = 0; i < ny; i++) py[c->nxa + i] = at1(&by, i);
+        mv(c->McT, ny + c->nxa, c->nxa + ny, py, e);
+    }
+    for (i = c->o_e; i < c->o_u; i++) sum += s[i];
+    ok = isfinite(sum);
+release_r:
+    PyBuffer_Release(&br);
+release_y:
+    PyBuffer_Release(&by);
+    return ok;
+}
+
+/* ------------------------------------------------------------------ record */
+
+static int set_slot(PyObject *descr, PyObject *obj, PyObject *value)
+{
+    int rc = Py_TYPE(descr)->tp_descr_set(descr, obj, value);
+    Py_DECREF(value);
+    return rc;
+}
+
+/* Steps 5-7: clip and apply, time update, the record (mpc.controller _Base._finish). The
+ * scalar objects are borrowed. */
+static PyObject *finish_step(Core *c, int held, PyObject *status, PyObject *iters, PyObject *tsolve,
+                             PyObject *kkt, PyObject *nact, PyObject *code, PyObject *polish)
+{
+    double *s = c->s, *z = s + c->o_z, *u = s + c->o_u, *wu = s + c->o_w + c->w_u, eps = 0.0;
+    Py_ssize_t i, nu = c->nu;
+    PyObject *r, *m, *rec;
+    if (held) {
+        memset(z, 0, (size_t)c->nz * sizeof(double));
+    } else if (!c->analytic) {
+        eps = c->slack ? c->s_eps * z[c->nz - 1] : 0.0;
+        if (eps < 0.0) eps = 0.0;            /* eps >= 0 holds to rounding */
+    }
+    for (i = 0; i < nu; i++) {               /* 5: u(k) = u(k-1) + du(k), clipped (MPC) */
+        double d = z[i], up = wu[i];
+        if (c->clip) {
+            const double *h = c->hard;       /* rows du_min, du_max, u_min, u_max */
+            double a = h[i] > d ? h[i] : d;
+            a = h[nu + i] < a ? h[nu + i] : a;
+            a = up + a;
+            a = h[2 * nu + i] > a ? h[2 * nu + i] : a;
+            a = h[3 * nu + i] < a ? h[3 * nu + i] : a;
+            a = a - up;
+            if (a != d) z[i] = a;            /* a rounding sliver */
+            d = a;
+        }
+        u[i] = up + d;
+    }
+    if (c->stateful)                          /* 6: xa[k+1|k] = Tx [w; z] */
+        mv(c->TxT, c->nxa, c->nw + c->nz, s + c->o_w, c->prior);
+    r = PyObject_CallNoArgs(c->copy);         /* 7: one copy of [e; w; z; u] */
+    if (r == NULL) return NULL;
+    for (i = 0; i < nu; i++) wu[i] = u[i];    /* u(k) becomes the next step's u(k-1) */
+    m = PyTuple_New(10);
+    if (m == NULL) {
+        Py_DECREF(r);
+        return NULL;
+    }
+    Py_INCREF(status); Py_INCREF(iters); Py_INCREF(tsolve); Py_INCREF(nact);
+    Py_INCREF(code); Py_INCREF(polish); Py_INCREF(kkt);
+    PyTuple_SET_ITEM(m, 0, PyFloat_FromDouble(eps));
+    PyTuple_SET_ITEM(m, 1, status);
+    PyTuple_SET_ITEM(m, 2, iters);
+    PyTuple_SET_ITEM(m, 3, tsolve);
+    PyTuple_SET_ITEM(m, 4, PyBool_FromLong(held));
+    PyTuple_SET_ITEM(m, 5, nact);
+    PyTuple_SET_ITEM(m, 7, code);
+    PyTuple_SET_ITEM(m, 8, polish);
+    PyTuple_SET_ITEM(m, 9, kkt);
+    rec = ((PyTypeObject *)c->rec_type)->tp_alloc((PyTypeObject *)c->rec_type, 0);
+    if (rec == NULL) {
+        Py_DECREF(r);
+        PyTuple_SET_ITEM(m, 6, Py_NewRef(Py_None));
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (set_slot(c->d_r, rec, r) < 0 || set_slot(c->d_l, rec, Py_NewRef(c->layout)) < 0 ||
+        set_slot(c->d_plan, rec, Py_NewRef(Py_None)) < 0) {
+        PyTuple_SET_ITEM(m, 6, Py_NewRef(Py_None));
+        Py_DECREF(m);
+        Py_DECREF(rec);
+        return NULL;
+    }
+    PyTuple_SET_ITEM(m, 6, PyFloat_FromDouble(now_s() - c->t0));
+    if (set_slot(c->d_m, rec, m) < 0) {
+        Py_DECREF(rec);
+        return NULL;
+    }
+    return rec;
+}
+
+/* ------------------------------------------------------------------ steps 3-4 */
+
+/* The l and u rows of K w, from the step's own w (w_qp: the step then writes u(k) into w). */
+static void compute_lu(Core *c)
+{
+    double *k = c->s + c->o_k, *w = c->w_qp;
+    Py_ssize_t nc = c->nc, nw = c->nw, nk = c->nk, i, j;
+    for (i = 0; i < 2 * nc; i++) k[c->l0 + i] = c->KT[c->l0 + i] * w[0];
+    for (j = 1; j < nw; j++) {
+        const double *a = c->KT + j * nk + c->l0;
+        const double wj = w[j];
+        for (i = 0; i < 2 * nc; i++) k[c->l0 + i] += a[i] * wj;
+    }
+    c->lu_valid = 1;
+}
+
+/* [g; c] = the g and certificate rows of K w, one column sweep each block. */
+static void compute_gc(Core *c)
+{
+    double *k = c->s + c->o_k, *w = c->s + c->o_w;
+    Py_ssize_t nw = c->nw, nk = c->nk, nz = c->nz, nck = c->nck, i, j;
+    memcpy(c->w_qp, w, (size_t)nw * sizeof(double));
+    for (i = 0; i < nz; i++) k[c->g0 + i] = c->KT[c->g0 + i] * w[0];
+    for (i = 0; i < nck; i++) k[c->c0 + i] = c->KT[c->c0 + i] * w[0];
+    for (j = 1; j < nw; j++) {
+        const double *a = c->KT + j * nk;
+        const double wj = w[j];
+        for (i = 0; i < nz; i++) k[c->g0 + i] += a[c->g0 + i] * wj;
+        for (i = 0; i < nck; i++) k[c->c0 + i] += a[c->c0 + i] * wj;
+    }
+    c->lu_valid = 0;
+}
+
+static PyObject *after_load(Core *c)
+{
+    double *s = c->s, *z = s + c->o_z, *k = s + c->o_k;
+    Py_ssize_t i, nm = c->nm;
+    if (c->analytic) {                       /* dU = Kmoves w */
+        mv(c->KT, nm, c->nw, s + c->o_w, z);
+        return finish_step(c, 0, c->st_unc, c->zero_i, c->zero_f, c->zero_f, c->zero_i, c->zero_i, c->zero_i);
+    }
+    compute_gc(c);                           /* [g; c] = K w */
+    c->stepped = 1;
+    if (c->certify) {
+        const double *cv = k + c->c0, *g = k + c->g0;
+        int ok = 1;
+        for (i = 0; i < c->nck; i++)
+            if (!(cv[i] <= 0.0)) { ok = 0; break; }   /* a NaN fails too */
+        if (ok) {                            /* 4a: z = [dU0; 0], dU0 = Nm g_m */
+            double *r = c->scratch, kkt;
+            PyObject *kk, *rec;
+            mv(c->NmT, nm, nm, g, z);
+            z[c->nz - 1] = 0.0;
+            mv(c->HmT, nm, nm, z, r);        /* Hm dU0 + g_m */
+            for (i = 0; i < nm; i++) r[i] += g[i];
+            kkt = norm2(r, nm) / (1.0 + norm2(g, c->nz));
+            kk = PyFloat_FromDouble(kkt);
+            if (kk == NULL) return NULL;
+            rec = finish_step(c, 0, c->st_solved, c->zero_i, c->zero_f, kk, c->zero_i, c->zero_i, c->zero_i);
+            Py_DECREF(kk);
+            return rec;
+        }
+    }
+    compute_lu(c);
+    Py_RETURN_TRUE;
+}
+
+/* ------------------------------------------------------------------ methods */
+
+static PyObject *Core_step(Core *c, PyObject *const *args, Py_ssize_t nargs)
+{
+    c->t0 = now_s();
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "step(y, r, v, x): 4 arguments");
+        return NULL;
+    }
+    if (!load_fast(c, args[0], args[1], args[2], args[3])) Py_RETURN_NONE;
+    return after_load(c);
+}
+
+static PyObject *Core_resume(Core *c, PyObject *arg)
+{
+    int b = PyObject_IsTrue(arg);
+    if (b < 0) return NULL;
+    c->pending = b;
+    return after_load(c);
+}
+
+static PyObject *Core_set_pending(Core *c, PyObject *arg)
+{
+    int b = PyObject_IsTrue(arg);
+    if (b < 0) return NULL;
+    c->pending = b;
+    Py_RETURN_NONE;
+}
+
+static PyObject *Core_compute_lu(Core *c, PyObject *Py_UNUSED(ignored))
+{
+    if (c->stepped && !c->lu_valid) compute_lu(c);
+    Py_RETURN_NONE;
+}
+
+/* The answer (x (nz), y (nc)) into s and its KKT residual, mpc.kkt.KKTCheck.residual's twin:
+ * (max(r_stat, r_prim, r_comp), rows with a nonzero dual less the eps >= 0 row). */
+static PyObject *Core_verify(Core *c, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer bx, by;
+    double *s = c->s, *y = s, *z = s + c->o_z, *g = s + c->o_k + c->g0, *r = c->scratch, *v = c->v_kkt;
+    double cs, stat, prim = 0.0, comp = 0.0, res;
+    Py_ssize_t i, nc = c->nc, n_active = 0, last = -1;
+    if (nargs != 2) {
+        PyErr_SetString(PyExc_TypeError, "verify(x, y): 2 arguments");
+        return NULL;
+    }
+    if (!get_f8(args[0], &bx)) {
+        PyErr_SetString(PyExc_ValueError, "verify: x must be a float64 vector");
+        return NULL;
+    }
+    if (!get_f8(args[1], &by)) {
+        PyBuffer_Release(&bx);
+        PyErr_SetString(PyExc_ValueError, "verify: y must be a float64 vector");
+        return NULL;
+    }
+    if (bx.ndim != 1 || bx.shape[0] != c->nz || by.ndim != 1 || by.shape[0] != nc) {
+        PyBuffer_Release(&bx);
+        PyBuffer_Release(&by);
+        PyErr_Format(PyExc_ValueError, "verify: expected x (%zd,) and y (%zd,)", c->nz, nc);
+        return NULL;
+    }
+    for (i = 0; i < nc; i++) y[i] = at1(&by, i);
+    for (i = 0; i < c->nz; i++) z[i] = at1(&bx, i);
+    PyBuffer_Release(&bx);
+    PyBuffer_Release(&by);
+    mv(c->MsT, c->nz, c->nskk, s, r);                /* H z + g + A' y */
+    mv(c->MpbT, c->nb, c->nskk - nc, s + nc, v);     /* bounded sides of [A z - u; l - A z] */
+    cs = 1.0 + norm2(g, c->nz);
+    stat = norm2(r, c->nz) / cs;
+    if (c->nb) {                                     /* max(v), a NaN is the max */
+        prim = v[0];
+        for (i = 0; i < c->nb; i++) {
+            if (v[i] != v[i]) { prim = v[i]; break; }
+            if (v[i] > prim) prim = v[i];
+        }
+    }
+    for (i = 0; i < nc; i++) {                       /* complementarity on the active rows */
+        double yi = y[i], vi;
+        Py_ssize_t side, j;
+        if (yi == 0.0) continue;
+        n_active++;
+        last = i;
+        side = yi > 0.0 ? i : nc + i;                /* the side the dual pushes from */
+        j = c->pos[side];
+        if (j >= 0) {
+            vi = v[j];
+        } else {                                     /* a none side: the full map's row */
+            const double *a = c->Mp + side * (c->nskk - nc);
+            Py_ssize_t q;
+            vi = 0.0;
+            for (q = 0; q < c->nskk - nc; q++) vi += a[q] * s[nc + q];
+        }
+        comp += yi > 0.0 ? -yi * vi : yi * vi;
+    }
+    res = stat;                                      /* Python's max(stat, prim, |comp| / c) */
+    if (prim > res) res = prim;
+    if (fabs(comp) / cs > res) res = fabs(comp) / cs;
+    if (res != res) res = NAN;
+    if (n_active && last == c->slack_row) n_active--;
+    return Py_BuildValue("(dn)", res, n_active);
+}
+
+static PyObject *Core_finish(Core *c, PyObject *const *args, Py_ssize_t nargs)
+{
+    PyObject *status;
+    int held;
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "finish(status, iterations, solve_time_s, kkt, n_active, code, polish)");
+        return NULL;
+    }
+    status = args[0];
+    held = !(status == c->st_solved || status == c->st_unc || status == c->st_fb);
+    return finish_step(c, held, status, args[1], args[2], args[3], args[4], args[5], args[6]);
+}
+
+static PyObject *Core_get_stepped(Core *c, void *Py_UNUSED(closure))
+{
+    return PyBool_FromLong(c->stepped);
+}
+
+/* ------------------------------------------------------------------ construction */
+
+static int get_ssize(PyObject *spec, const char *key, Py_ssize_t *out)
+{
+    PyObject *o = PyDict_GetItemString(spec, key);
+    if (o == NULL) {
+        PyErr_Format(PyExc_KeyError, "stepcore: missing %s", key);
+        return -1;
+    }
+    *out = PyLong_AsSsize_t(o);
+    return (*out == -1 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int get_flag(PyObject *spec, const char *key, int *out)
+{
+    PyObject *o = PyDict_GetItemString(spec, key);
+    if (o == NULL) {
+        PyErr_Format(PyExc_KeyError, "stepcore: missing %s", key);
+        return -1;
+    }
+    *out = PyObject_IsTrue(o);
+    return *out < 0 ? -1 : 0;
+}
+
+static PyObject *get_obj(PyObject *spec, const char *key)
+{
+    PyObject *o = PyDict_GetItemString(spec, key);
+    if (o == NULL) PyErr_Format(PyExc_KeyError, "stepcore: missing %s", key);
+    return o;                                         /* borrowed: spec keeps it */
+}
+
+/* A C-contiguous float64 (or int32, kind 'i') array of n items from spec[key], held. */
+static void *get_array(Core *c, PyObject *spec, const char *key, Py_ssize_t n, int writable, char kind)
+{
+    PyObject *o = get_obj(spec, key);
+    Py_buffer *b;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (o == NULL) return NULL;
+    if (c->nbufs >= NBUF) {
+        PyErr_SetString(PyExc_RuntimeError, "stepcore: too many arrays");
+        return NULL;
+    }
+    b = &c->bufs[c->nbufs];
+    if (PyObject_GetBuffer(o, b, flags) < 0) return NULL;
+    c->nbufs++;
+    if (kind == 'd' ? (b->itemsize != 8 || strcmp(b->format, "d") != 0)
+                    : (b->itemsize != 4 || strcmp(b->format, "i") != 0)) {
+        PyErr_Format(PyExc_TypeError, "stepcore: %s must be %s", key, kind == 'd' ? "float64" : "int32");
+        return NULL;
+    }
+    if (b->len != n * b->itemsize) {
+        PyErr_Format(PyExc_ValueError, "stepcore: %s has %zd items, expected %zd", key, b->len / b->itemsize, n);
+        return NULL;
+    }
+    return b->buf;
+}
+
+static int load_sizes(Core *c, PyObject *spec)
+{
+    struct { const char *key; Py_ssize_t *dst; } sz[] = {
+        {"ny", &c->ny}, {"nx", &c->nx}, {"nxa", &c->nxa}, {"nu", &c->nu}, {"nw", &c->nw},
+        {"nz", &c->nz}, {"nc", &c->nc}, {"nm", &c->nm}, {"nk", &c->nk}, {"p", &c->p},
+        {"o_e", &c->o_e}, {"o_w", &c->o_w}, {"o_z", &c->o_z}, {"o_u", &c->o_u}, {"o_k", &c->o_k},
+        {"w_r", &c->w_r}, {"nr", &c->nr}, {"w_v", &c->w_v}, {"nvv", &c->nvv}, {"nv", &c->nv},
+        {"w_u", &c->w_u}, {"g0", &c->g0}, {"l0", &c->l0}, {"c0", &c->c0},
+        {"nck", &c->nck}, {"slack_row", &c->slack_row}, {"nb", &c->nb},
+    };
+    struct { const char *key; int *dst; } fl[] = {
+        {"analytic", &c->analytic}, {"full_state", &c->full_state}, {"stateful", &c->stateful},
+        {"rprev", &c->rprev}, {"vprev", &c->vprev}, {"certify", &c->certify}, {"slack", &c->slack},
+        {"clip", &c->clip}, {"pending", &c->pending},
+    };
+    size_t i;
+    PyObject *o;
+    for (i = 0; i < sizeof(sz) / sizeof(sz[0]); i++)
+        if (get_ssize(spec, sz[i].key, sz[i].dst) < 0) return -1;
+    for (i = 0; i < sizeof(fl) / sizeof(fl[0]); i++)
+        if (get_flag(spec, fl[i].key, fl[i].dst) < 0) return -1;
+    if ((o = get_obj(spec, "s_eps")) == NULL) return -1;
+    c->s_eps = PyFloat_AsDouble(o);
+    if (c->s_eps == -1.0 && PyErr_Occurred()) return -1;
+    c->nskk = c->o_u + c->nu;
+    return 0;
+}
+
+static int load_arrays(Core *c, PyObject *spec)
+{
+    Py_ssize_t ns = c->o_k + (c->analytic ? 0 : c->nk), nkkt = c->analytic ? 0 : c->nskk;
+    if (!(c->s = get_array(c, spec, "s", ns, 1, 'd'))) return -1;
+    if (!(c->KT = get_array(c, spec, "KT", c->nk * c->nw, 0, 'd'))) return -1;
+    if (!(c->scratch = get_array(c, spec, "scratch", c->nxa + c->ny + c->nz + c->nm + c->ny, 1, 'd'))) return -1;
+    if (c->full_state) {
+        if (!(c->CT = get_array(c, spec, "CT", c->nx * c->ny, 0, 'd'))) return -1;
+    } else {
+        if (!(c->McT = get_array(c, spec, "McT", (c->nxa + c->ny) * (c->ny + c->nxa), 0, 'd'))) return -1;
+    }
+    if (c->stateful) {
+        if (!(c->prior = get_array(c, spec, "prior", c->nxa, 1, 'd'))) return -1;
+        if (!(c->TxT = get_array(c, spec, "TxT", (c->nw + c->nz) * c->nxa, 0, 'd'))) return -1;
+    }
+    if (c->analytic) return 0;
+    if (!(c->NmT = get_array(c, spec, "NmT", c->nm * c->nm, 0, 'd'))) return -1;
+    if (!(c->HmT = get_array(c, spec, "HmT", c->nm * c->nm, 0, 'd'))) return -1;
+    if (!(c->MsT = get_array(c, spec, "MsT", nkkt * c->nz, 0, 'd'))) return -1;
+    if (!(c->Mp = get_array(c, spec, "Mp", 2 * c->nc * (nkkt - c->nc), 0, 'd'))) return -1;
+    if (!(c->MpbT = get_array(c, spec, "MpbT", (nkkt - c->nc) * c->nb, 0, 'd'))) return -1;
+    if (!(c->v_kkt = get_array(c, spec, "v_kkt", c->nb, 1, 'd'))) return -1;
+    if (!(c->w_qp = get_array(c, spec, "w_qp", c->nw, 1, 'd'))) return -1;
+    if (!(c->pos = get_array(c, spec, "pos", 2 * c->nc, 0, 'i'))) return -1;
+    if (!(c->hard = get_array(c, spec, "hard", 4 * c->nu, 0, 'd'))) return -1;
+    return 0;
+}
+
+static int load_objects(Core *c, PyObject *spec)
+{
+    struct { const char *key; PyObject **dst; } ob[] = {
+        {"rec_type", &c->rec_type}, {"layout", &c->layout}, {"copy", &c->copy},
+        {"st_solved", &c->st_solved}, {"st_unc", &c->st_unc}, {"st_fb", &c->st_fb},
+        {"d_r", &c->d_r}, {"d_l", &c->d_l}, {"d_plan", &c->d_plan}, {"d_m", &c->d_m},
+    };
+    size_t i;
+    for (i = 0; i < sizeof(ob) / sizeof(ob[0]); i++)
+        if ((*ob[i].dst = get_obj(spec, ob[i].key)) == NULL) return -1;
+    if (!PyType_Check(c->rec_type)) {
+        PyErr_SetString(PyExc_TypeError, "stepcore: rec_type must be a type");
+        return -1;
+    }
+    for (i = 6; i < 10; i++)
+        if (Py_TYPE(*ob[i].dst)->tp_descr_set == NULL) {
+            PyErr_Format(PyExc_TypeError, "stepcore: %s must be a slot descriptor", ob[i].key);
+            return -1;
+        }
+    c->zero_i = PyLong_FromLong(0);
+    c->zero_f = PyFloat_FromDouble(0.0);
+    return (c->zero_i && c->zero_f) ? 0 : -1;
+}
+
+static int Core_init(Core *c, PyObject *args, PyObject *kwds)
+{
+    PyObject *spec;
+    if (kwds != NULL && PyDict_GET_SIZE(kwds)) {
+        PyErr_SetString(PyExc_TypeError, "Core(spec): no keywords");
+        return -1;
+    }
+    if (!PyArg_ParseTuple(args, "O!:Core", &PyDict_Type, &spec)) return -1;
+    if (c->spec != NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Core: already initialised");
+        return -1;
+    }
+    Py_INCREF(spec);
+    c->spec = spec;
+    if (load_sizes(c, spec) < 0 || load_arrays(c, spec) < 0 || load_objects(c, spec) < 0) return -1;
+    return 0;
+}
+
+static void Core_dealloc(Core *c)
+{
+    int i;
+    for (i = 0; i < c->nbufs; i++) PyBuffer_Release(&c->bufs[i]);
+    Py_XDECREF(c->zero_i);
+    Py_XDECREF(c->zero_f);
+    Py_XDECREF(c->spec);
+    Py_TYPE(c)->tp_free((PyObject *)c);
+}
+
+static PyMethodDef Core_methods[] = {
+    {"step", (PyCFunction)(void (*)(void))Core_step, METH_FASTCALL,
+     "step(y, r, v, x) -> record, True (a QP to solve) or None (Python loads the inputs)"},
+    {"resume", (PyCFunction)Core_resume, METH_O,
+     "resume(pending) -> record or True, after Python loaded the inputs into s"},
+    {"verify", (PyCFunction)(void (*)(void))Core_verify, METH_FASTCALL,
+     "verify(x, y) -> (kkt residual, n_active); the answer is written into s"},
+    {"finish", (PyCFunction)(void (*)(void))Core_finish, METH_FASTCALL,
+     "finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> record"},
+    {"set_pending", (PyCFunction)Core_set_pending, METH_O,
+     "set_pending(b): the estimator initialises its prior on the next correction"},
+    {"compute_lu", (PyCFunction)Core_compute_lu, METH_NOARGS,
+     "compute_lu(): the last QP's l and u into s"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef Core_getset[] = {
+    {"stepped", (getter)Core_get_stepped, NULL, "whether a step reached K w", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject CoreType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "mpc._stepcore.Core",
+    .tp_basicsize = sizeof(Core),
+    .tp_dealloc = (destructor)Core_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Core(spec): one controller's step arithmetic bound to its buffers (module docstring)",
+    .tp_methods = Core_methods,
+    .tp_getset = Core_getset,
+    .tp_init = (initproc)Core_init,
+    .tp_new = PyType_GenericNew,
+};
+
+static struct PyModuleDef moddef = {
+    PyModuleDef_HEAD_INIT, "mpc._stepcore",
+    "The compiled step of mpc.controller (see the comment at the top of mpc/_stepcore.c).",
+    -1, NULL, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__stepcore(void)
+{
+    PyObject *m;
+    if (PyType_Ready(&CoreType) < 0) return NULL;
+    m = PyModule_Create(&moddef);
+    if (m == NULL) return NULL;
+    Py_INCREF(&CoreType);
+    if (PyModule_AddObject(m, "Core", (PyObject *)&CoreType) < 0) {
+        Py_DECREF(&CoreType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
