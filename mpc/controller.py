@@ -62,7 +62,7 @@ from .types import KKT_TOL, ControlStep, QPStatus
 try:
     from . import _stepcore       # the compiled step (mpc/_stepcore.c), built by pip install
 except ImportError:               # pragma: no cover - a checkout whose extension is not built
-    _stepcore = None
+    _stepcore = None  # type: ignore[assignment]
 
 __all__ = ["MPC", "AnalyticMPC", "STEP_CORES"]
 
@@ -91,7 +91,7 @@ class _Base:
         if not isinstance(model, LinearModel):
             raise TypeError("model: expected a LinearModel")
         self.step_core: str = _step_core_name(step_core)
-        self._core = None                         # bound at the end of the subclass's __init__
+        self._core: _stepcore.Core | None = None  # bound at the end of the subclass's __init__
         self.config = config
         self.Ts: float = config.Ts
         if model.Ts is None or abs(model.Ts - config.Ts) > 1e-12:
@@ -380,22 +380,21 @@ class _Base:
             scratch=np.zeros(self.nxa + 2 * self.ny + qp.nz + qp.n_moves),
             rec_type=_PlannedStep, layout=self._layout, copy=self._rec.copy,
             st_solved=_ST_SOLVED, st_unc=_ST_UNC, st_fb=_ST_FB,
-            d_r=_PlannedStep._r, d_l=_PlannedStep._l, d_plan=_PlannedStep._plan, d_m=_PlannedStep._m,
+            **{"d" + name: _PlannedStep.__dict__[name] for name in _PlannedStep.__slots__},  # slot descriptors
             analytic=True, certify=False, slack=False, clip=False, s_eps=0.0, slack_row=-1,
             g0=0, l0=0, c0=0, nck=0, nb=0)
-        if self._full_state:
-            spec["CT"] = _cm(est.Ca)
-        else:
+        if isinstance(est, KalmanEstimator):
             spec["McT"] = _cm(est.correction_map)
+        else:
+            spec["CT"] = _cm(est.Ca)
         if stateful:
             spec.update(prior=self._prior, TxT=_cm(self._Tx))
         return spec
 
-    def _core_step(self, y_meas, r_preview, v_preview, x_meas):
+    def _core_step(self, core: _stepcore.Core, y_meas, r_preview, v_preview, x_meas):
         """The compiled step: its record, or True when a QP is to be solved (MPC). Inputs off
         its path (other dtypes or shapes, non-finite values, the first step after a reset
         without x0) are loaded and checked by :meth:`_load`, with its errors."""
-        core = self._core
         rec = core.step(y_meas, r_preview, v_preview, x_meas)
         if rec is None:
             self._load(y_meas, r_preview, v_preview, x_meas)
@@ -647,12 +646,13 @@ class MPC(_Base):
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
         """One sample; see the class docstring. The returned arrays are not shared."""
-        if self._core is None:
+        core = self._core
+        if core is None:
             return self._step_python(y_meas, r_preview, v_preview, x_meas)
-        rec = self._core_step(y_meas, r_preview, v_preview, x_meas)
+        rec = self._core_step(core, y_meas, r_preview, v_preview, x_meas)
         if rec is True:                                # step 4b: the solver, from Python
             status, iters, t_solve, kkt, n_active = self._solve_qp(self._g, self._l, self._u)
-            return self._core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
+            return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
         return rec
 
     def _step_python(self, y_meas: np.ndarray, r_preview: np.ndarray, v_preview: np.ndarray | None,
@@ -811,8 +811,9 @@ class AnalyticMPC(_Base):
     def step(self, y_meas: np.ndarray, r_preview: np.ndarray,
              v_preview: np.ndarray | None = None,
              x_meas: np.ndarray | None = None) -> ControlStep:
-        if self._core is not None:
-            return self._core_step(y_meas, r_preview, v_preview, x_meas)
+        core = self._core
+        if core is not None:
+            return self._core_step(core, y_meas, r_preview, v_preview, x_meas)
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
         self._moves(self._w, self._zm)
