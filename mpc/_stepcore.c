@@ -15,7 +15,8 @@
  *                     be solved (Python calls the backend, then verify and finish), or None
  *                     (nothing done: Python loads the inputs, then calls resume)
  *   resume()          K w onwards after Python's load (same returns, never None)
- *   verify(x, y)      the answer into s, its KKT residual (mpc.kkt) -> (kkt, n_active)
+ *   verify(sol, g)    a QPSolution's answer into s, its KKT residual (mpc.kkt) -> (kkt,
+ *                     n_active); g is the step's own (in s already)
  *   finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> the record
  *                     (hold, 5, 6, 7), for a step on which a solver ran
  *   set_pending(b)    whether the estimator initialises its prior on the next correction
@@ -389,23 +390,27 @@ static PyObject *Core_compute_lu(Core *c, PyObject *Py_UNUSED(ignored))
     Py_RETURN_NONE;
 }
 
-/* The answer (x (nz), y (nc)) into s and its KKT residual, mpc.kkt.KKTCheck.residual's twin:
- * (max(r_stat, r_prim, r_comp), rows with a nonzero dual less the eps >= 0 row). */
+/* A solve's answer (sol = QPSolution (x (nz), y (nc), ...); g is the step's, already in s)
+ * into s and its KKT residual, mpc.kkt.KKTCheck.residual's twin: (max(r_stat, r_prim,
+ * r_comp), rows with a nonzero dual less the eps >= 0 row). */
 static PyObject *Core_verify(Core *c, PyObject *const *args, Py_ssize_t nargs)
 {
     Py_buffer bx, by;
+    PyObject *xo, *yo;
     double *s = c->s, *y = s, *z = s + c->o_z, *g = s + c->o_k + c->g0, *r = c->scratch, *v = c->v_kkt;
     double cs, stat, prim = 0.0, comp = 0.0, res;
     Py_ssize_t i, nc = c->nc, n_active = 0, last = -1;
-    if (nargs != 2) {
-        PyErr_SetString(PyExc_TypeError, "verify(x, y): 2 arguments");
+    if (nargs != 2 || !PyTuple_Check(args[0]) || PyTuple_GET_SIZE(args[0]) < 2) {
+        PyErr_SetString(PyExc_TypeError, "verify(sol, g): sol a QPSolution");
         return NULL;
     }
-    if (!get_f8(args[0], &bx)) {
+    xo = PyTuple_GET_ITEM(args[0], 0);
+    yo = PyTuple_GET_ITEM(args[0], 1);
+    if (!get_f8(xo, &bx)) {
         PyErr_SetString(PyExc_ValueError, "verify: x must be a float64 vector");
         return NULL;
     }
-    if (!get_f8(args[1], &by)) {
+    if (!get_f8(yo, &by)) {
         PyBuffer_Release(&bx);
         PyErr_SetString(PyExc_ValueError, "verify: y must be a float64 vector");
         return NULL;
@@ -646,7 +651,7 @@ static PyMethodDef Core_methods[] = {
     {"resume", (PyCFunction)Core_resume, METH_O,
      "resume(pending) -> record or True, after Python loaded the inputs into s"},
     {"verify", (PyCFunction)(void (*)(void))Core_verify, METH_FASTCALL,
-     "verify(x, y) -> (kkt residual, n_active); the answer is written into s"},
+     "verify(sol, g) -> (kkt residual, n_active); the QPSolution's answer is written into s"},
     {"finish", (PyCFunction)(void (*)(void))Core_finish, METH_FASTCALL,
      "finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> record"},
     {"set_pending", (PyCFunction)Core_set_pending, METH_O,

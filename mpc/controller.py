@@ -37,10 +37,21 @@ Every per-step vector lives in one buffer s = [y (nc); e (ny); w (nw); z (nz); u
 (duals, innovation, parameters, QP variables z = [dU; eps_s], applied input, K w) so that
 the fused maps above read and write slices of it, not copies; no numpy array is allocated per
 step but the record's copy of [e; w; z; u] and what the solver returns (a few small Python
-lists are: ``tolist`` for the norms and sums below). Per-step cost on a slow
-machine is the number of numpy calls, not their arithmetic: the mat-vecs are bound
+lists are: ``tolist`` for the norms and sums below). Per-step cost of this Python code on a
+slow machine is the number of numpy calls, not their arithmetic: the mat-vecs are bound
 ``ndarray.dot(x, out)`` methods (half ``np.dot``'s call cost, the same bits), maxima are
 ``v[argmax(v)]``, small norms and the finiteness test run on Python floats.
+
+Two implementations of the step (``step_core``): this module's Python code is the reference
+(``step_core="python"``); mpc/_stepcore.c is its compiled twin (``"compiled"``, the default
+where the extension is built, see ``STEP_CORES``): the same maps on the same buffer s, bound
+once at construction, steps 2-7 as plain C loops in one call, the record built there too.
+The QP backends stay Python calls (step 4b: ``MPC._solve_qp``, then the compiled KKT check
+and finish). Inputs off its common path (another dtype or shape, a non-finite value, the
+first step after a reset without x0) go through :meth:`_Base._load`, so the errors are this
+module's. The C loops sum in another order than numpy's BLAS: values agree to rounding,
+statuses, counts and holds are identical (tests/test_mpc_stepcore.py; OSQP's iteration
+count and polish outcome are not continuous in the data's last bit, see there).
 """
 
 from __future__ import annotations
@@ -391,15 +402,13 @@ class _Base:
             spec.update(prior=self._prior, TxT=_cm(self._Tx))
         return spec
 
-    def _core_step(self, core: _stepcore.Core, y_meas, r_preview, v_preview, x_meas):
-        """The compiled step: its record, or True when a QP is to be solved (MPC). Inputs off
-        its path (other dtypes or shapes, non-finite values, the first step after a reset
-        without x0) are loaded and checked by :meth:`_load`, with its errors."""
-        rec = core.step(y_meas, r_preview, v_preview, x_meas)
-        if rec is None:
-            self._load(y_meas, r_preview, v_preview, x_meas)
-            rec = core.resume(self.estimator.init_pending)
-        return rec
+    def _load_and_resume(self, core: _stepcore.Core, y_meas, r_preview, v_preview, x_meas):
+        """The compiled step for inputs off its path (``core.step`` returned None: other
+        dtypes or shapes, non-finite values, the first step after a reset without x0):
+        :meth:`_load` checks and loads them, with its errors, and the core goes on. Its
+        record, or True when a QP is to be solved (MPC)."""
+        self._load(y_meas, r_preview, v_preview, x_meas)
+        return core.resume(self.estimator.init_pending)
 
 
 class _RecordLayout:
@@ -601,6 +610,8 @@ class MPC(_Base):
         self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
         self._bind_core()
+        # An answer into s and its KKT residual: _verify, or its compiled twin.
+        self._check = self._verify if self._core is None else self._core.verify
 
     def _core_spec(self) -> dict:
         qp = self.qp
@@ -649,7 +660,9 @@ class MPC(_Base):
         core = self._core
         if core is None:
             return self._step_python(y_meas, r_preview, v_preview, x_meas)
-        rec = self._core_step(core, y_meas, r_preview, v_preview, x_meas)
+        rec = core.step(y_meas, r_preview, v_preview, x_meas)
+        if rec is None:                                # inputs off the compiled path
+            rec = self._load_and_resume(core, y_meas, r_preview, v_preview, x_meas)
         if rec is True:                                # step 4b: the solver, from Python
             status, iters, t_solve, kkt, n_active = self._solve_qp(self._g, self._l, self._u)
             return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
@@ -674,8 +687,6 @@ class MPC(_Base):
     def _verify(self, sol: QPSolution, g: np.ndarray) -> tuple[float, int]:
         """Load the answer into s's y and z slots; its KKT residual and its number of
         active constraint rows (the eps >= 0 row not counted)."""
-        if self._core is not None:
-            return self._core.verify(sol.x, sol.y)
         self._y[:] = sol.y
         self._z[:] = sol.x
         kkt, active = self._kkt.residual(self._s_kkt, g)
@@ -699,7 +710,7 @@ class MPC(_Base):
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
         if sol.outcome is _SOLVED:
-            kkt, n_active = self._verify(sol, g)
+            kkt, n_active = self._check(sol, g)
             if kkt <= self._primary.kkt_tol:
                 return _ST_SOLVED, sol.iterations, sol.solve_time_s, kkt, n_active
         elif sol.outcome is _INFEASIBLE and self._primary_exact:
@@ -727,7 +738,7 @@ class MPC(_Base):
             if s2.outcome is _INFEASIBLE:
                 return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
             if s2.outcome is _SOLVED:
-                kkt, n_active = self._verify(s2, g)
+                kkt, n_active = self._check(s2, g)
                 if kkt <= KKT_TOL:
                     if hasattr(self._primary, "warm_start"):
                         self._primary.warm_start(s2.x, s2.y)   # the exact pair for next time
@@ -813,7 +824,8 @@ class AnalyticMPC(_Base):
              x_meas: np.ndarray | None = None) -> ControlStep:
         core = self._core
         if core is not None:
-            return self._core_step(core, y_meas, r_preview, v_preview, x_meas)
+            rec = core.step(y_meas, r_preview, v_preview, x_meas)
+            return self._load_and_resume(core, y_meas, r_preview, v_preview, x_meas) if rec is None else rec
         t0 = _perf()
         self._load(y_meas, r_preview, v_preview, x_meas)
         self._moves(self._w, self._zm)
