@@ -14,7 +14,8 @@
  *                     analytic moves, then (5-7); returns the record, True when a QP must
  *                     be solved (Python calls the backend, then verify and finish), or None
  *                     (nothing done: Python loads the inputs, then calls resume)
- *   resume()          K w onwards after Python's load (same returns, never None)
+ *   resume(pending, y, x)  after Python's load (its checks; r, v into w): the correction
+ *                     from the checked y (and x, full state), K w onwards (never None)
  *   verify(sol, g)    a QPSolution's answer into s, its KKT residual (mpc.kkt) -> (kkt,
  *                     n_active); g is the step's own (in s already)
  *   finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> the record
@@ -161,12 +162,44 @@ static int fill(const Py_buffer *b, Py_ssize_t n, int preview, Py_ssize_t p, dou
     return 1;
 }
 
-/* Step 2 (estimator correction) and 3 (r, v into w) from float64 buffers, then the finiteness
- * test of Python's _load (the sum of [e; w; z]). 0: not this path (nothing persistent moved). */
+/* Step 2, the estimator correction, from y (a float64 (ny,) buffer) and x_meas into s's
+ * [e; xa[k|k]]; with the Kalman filter an x_meas of shape (nx,) is ignored (as Python's _load
+ * does; another shape is Python's error). 0: not handled (nothing written). */
+static int correct(Core *c, const Py_buffer *by, PyObject *xo)
+{
+    Py_buffer bx;
+    double *e = c->s + c->o_e;
+    Py_ssize_t i, ny = c->ny;
+    if (xo != Py_None) {
+        if (!get_f8(xo, &bx)) return 0;
+        if (bx.ndim != 1 || bx.shape[0] != c->nx) {
+            PyBuffer_Release(&bx);
+            return 0;
+        }
+        if (c->full_state)                    /* x into s first: e = y - C x reads it there */
+            for (i = 0; i < c->nx; i++) e[ny + i] = at1(&bx, i);
+        PyBuffer_Release(&bx);
+    } else if (c->full_state) {
+        return 0;                             /* Python's error: x_meas is required */
+    }
+    if (c->full_state) {                      /* [e; x] = [y - C x; x] */
+        mv(c->CT, ny, c->nx, e + ny, c->scratch);
+        for (i = 0; i < ny; i++) e[i] = at1(by, i) - c->scratch[i];
+    } else {                                  /* [e; xa[k|k]] = Mc [xa[k|k-1]; y] */
+        double *py = c->scratch;
+        memcpy(py, c->prior, (size_t)c->nxa * sizeof(double));
+        for (i = 0; i < ny; i++) py[c->nxa + i] = at1(by, i);
+        mv(c->McT, ny + c->nxa, c->nxa + ny, py, e);
+    }
+    return 1;
+}
+
+/* Step 2 and 3 (r, v into w) from float64 buffers, then the finiteness test of Python's
+ * _load (the sum of [e; w; z]). 0: not this path (nothing persistent moved). */
 static int load_fast(Core *c, PyObject *yo, PyObject *ro, PyObject *vo, PyObject *xo)
 {
-    Py_buffer by, br, bv, bx;
-    double *s = c->s, *w = s + c->o_w, *e = s + c->o_e, sum = 0.0;
+    Py_buffer by, br, bv;
+    double *s = c->s, *w = s + c->o_w, sum = 0.0;
     Py_ssize_t i, ny = c->ny;
     int ok = 0;
     if (c->pending || !get_f8(yo, &by)) return 0;
@@ -181,23 +214,7 @@ static int load_fast(Core *c, PyObject *yo, PyObject *ro, PyObject *vo, PyObject
     } else if (c->nv) {
         memset(w + c->w_v, 0, (size_t)c->nvv * sizeof(double));
     }
-    if (c->full_state) {                      /* [e; x] = [y - C x; x] */
-        if (xo == Py_None || !get_f8(xo, &bx)) goto release_r;
-        if (bx.ndim != 1 || bx.shape[0] != c->nx) {
-            PyBuffer_Release(&bx);
-            goto release_r;
-        }
-        for (i = 0; i < c->nx; i++) e[ny + i] = at1(&bx, i);
-        PyBuffer_Release(&bx);
-        mv(c->CT, ny, c->nx, e + ny, c->scratch);
-        for (i = 0; i < ny; i++) e[i] = at1(&by, i) - c->scratch[i];
-    } else {                                  /* [e; xa[k|k]] = Mc [xa[k|k-1]; y] */
-        double *py = c->scratch;
-        if (xo != Py_None) goto release_r;    /* Python checks (and ignores) it */
-        memcpy(py, c->prior, (size_t)c->nxa * sizeof(double));
-        for (i = 0; i < ny; i++) py[c->nxa + i] = at1(&by, i);
-        mv(c->McT, ny + c->nxa, c->nxa + ny, py, e);
-    }
+    if (!correct(c, &by, xo)) goto release_r;
     for (i = c->o_e; i < c->o_u; i++) sum += s[i];
     ok = isfinite(sum);
 release_r:
@@ -368,11 +385,28 @@ static PyObject *Core_step(Core *c, PyObject *const *args, Py_ssize_t nargs)
     return after_load(c);
 }
 
-static PyObject *Core_resume(Core *c, PyObject *arg)
+/* After Python's _load (its checks, r and v in w): the correction again, here, from the
+ * checked y and x (full state; None otherwise), so that both loaders give the same bits. */
+static PyObject *Core_resume(Core *c, PyObject *const *args, Py_ssize_t nargs)
 {
-    int b = PyObject_IsTrue(arg);
-    if (b < 0) return NULL;
+    Py_buffer by;
+    int b, ok;
+    if (nargs != 3) {
+        PyErr_SetString(PyExc_TypeError, "resume(pending, y, x): 3 arguments");
+        return NULL;
+    }
+    if ((b = PyObject_IsTrue(args[0])) < 0) return NULL;
     c->pending = b;
+    if (!get_f8(args[1], &by)) {
+        PyErr_SetString(PyExc_ValueError, "resume: y must be a float64 vector of the outputs");
+        return NULL;
+    }
+    ok = by.ndim == 1 && by.shape[0] == c->ny && correct(c, &by, args[2]);
+    PyBuffer_Release(&by);
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "resume: y (ny,) and, with full state, x (nx,) as float64");
+        return NULL;
+    }
     return after_load(c);
 }
 
@@ -648,8 +682,8 @@ static void Core_dealloc(Core *c)
 static PyMethodDef Core_methods[] = {
     {"step", (PyCFunction)(void (*)(void))Core_step, METH_FASTCALL,
      "step(y, r, v, x) -> record, True (a QP to solve) or None (Python loads the inputs)"},
-    {"resume", (PyCFunction)Core_resume, METH_O,
-     "resume(pending) -> record or True, after Python loaded the inputs into s"},
+    {"resume", (PyCFunction)(void (*)(void))Core_resume, METH_FASTCALL,
+     "resume(pending, y, x) -> record or True, after Python checked the inputs and loaded r, v"},
     {"verify", (PyCFunction)(void (*)(void))Core_verify, METH_FASTCALL,
      "verify(sol, g) -> (kkt residual, n_active); the QPSolution's answer is written into s"},
     {"finish", (PyCFunction)(void (*)(void))Core_finish, METH_FASTCALL,

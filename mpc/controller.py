@@ -258,9 +258,10 @@ class _Base:
         return -np.linalg.solve(qp.H[:nm, :nm], qp.Kall[:nm])[: qp.nu]
 
     # ------------------------------------------------------------------ inputs
-    def _load(self, y_meas, r_preview, v_preview, x_meas) -> None:
+    def _load(self, y_meas, r_preview, v_preview, x_meas) -> tuple[np.ndarray, np.ndarray | None]:
         """Check the run-time arrays and write s's e and w slots (innovation, xa[k|k], r, v;
-        u(k-1) is already in w, written by the previous step or reset).
+        u(k-1) is already in w, written by the previous step or reset); the checked y_meas
+        and x_meas (float64).
 
         Raises ValueError naming the array for a wrong shape, a non-finite entry or an
         array the model has no use for; the estimator's prior is not changed then. The
@@ -284,6 +285,7 @@ class _Base:
         # inf anywhere makes the sum non-finite. The estimator's prior has not moved yet.
         if not math.isfinite(sum(self._ewz.tolist())):
             self._raise_not_finite(y, x_meas)
+        return y, x_meas
 
     def _checked_measurement(self, y_meas) -> np.ndarray:
         y = _as_float(y_meas, "y_meas")
@@ -405,10 +407,11 @@ class _Base:
     def _load_and_resume(self, core: _stepcore.Core, y_meas, r_preview, v_preview, x_meas):
         """The compiled step for inputs off its path (``core.step`` returned None: other
         dtypes or shapes, non-finite values, the first step after a reset without x0):
-        :meth:`_load` checks and loads them, with its errors, and the core goes on. Its
-        record, or True when a QP is to be solved (MPC)."""
-        self._load(y_meas, r_preview, v_preview, x_meas)
-        return core.resume(self.estimator.init_pending)
+        :meth:`_load` checks and loads them, with its errors, and the core goes on from the
+        checked arrays (its own estimator correction, so that a step's values do not depend on
+        which of the two read its inputs). Its record, or True when a QP is to be solved (MPC)."""
+        y, x = self._load(y_meas, r_preview, v_preview, x_meas)
+        return core.resume(self.estimator.init_pending, y, x if self._full_state else None)
 
 
 class _RecordLayout:

@@ -250,6 +250,24 @@ def test_inputs_off_the_compiled_path_give_the_same_steps(preview: bool) -> None
                   mv[1].step(np.array([3.0, 0.0]), np.array([10.0, 0.0]), v), tol_of(mv[1]))
 
 
+def test_which_loader_reads_the_inputs_changes_no_bit() -> None:
+    """The compiled step gives the same bits whether it reads the inputs itself (float64
+    arrays) or Python's loader checks them first (lists, float32, an x_meas the Kalman filter
+    ignores): the runner and a hand-written loop on the same values fly the same trajectory."""
+    model, cfg = paper_model(), CFGS["constrained"]
+    fast, slow = MPC(model, cfg), MPC(model, cfg)
+    loop = simulate_linear(MPC(model, cfg), 20.0, depth_step_reference(2, 0.0, 0.0, 30.0), noise_std=[0.05, 0.01])
+    for c in (fast, slow):
+        c.reset(u_prev=[0.0])                    # the first step initialises the prior (Python)
+    for k in range(loop.y.shape[0]):
+        a = fast.step(loop.y[k], loop.r[k])
+        b = slow.step(loop.y[k].tolist(), loop.r[k].astype(np.float32).astype(np.float64).tolist(),
+                      x_meas=list(loop.x[k]))
+        for f in ARRAYS + ("epsilon", "kkt_residual"):
+            assert np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True), (k, f)
+        assert all(getattr(a, f) == getattr(b, f) for f in EXACT), k
+
+
 def _bad_inputs():
     """(y, r, v, x_meas) that the controllers refuse (tests/test_mpc_controller.py's and more)."""
     y, r = np.array([1.0, 0.0]), np.array([30.0, 0.0])
