@@ -613,8 +613,9 @@ class MPC(_Base):
         self._stepped = False
         self._code = self._polish = 0             # the primary backend's raw status of the last step
         self._bind_core()
-        # An answer into s and its KKT residual: _verify, or its compiled twin.
-        self._check = self._verify if self._core is None else self._core.verify
+        # An answer into s and its KKT residual: _verify's compiled twin (None: _verify itself;
+        # no bound method of self is kept, which would make the controller a reference cycle).
+        self._check = None if self._core is None else self._core.verify
 
     def _core_spec(self) -> dict:
         qp = self.qp
@@ -713,7 +714,7 @@ class MPC(_Base):
         sol = self._primary.solve(g, l, u)
         self._code, self._polish = sol.code, sol.polish
         if sol.outcome is _SOLVED:
-            kkt, n_active = self._check(sol, g)
+            kkt, n_active = (self._check or self._verify)(sol, g)
             if kkt <= self._primary.kkt_tol:
                 return _ST_SOLVED, sol.iterations, sol.solve_time_s, kkt, n_active
         elif sol.outcome is _INFEASIBLE and self._primary_exact:
@@ -741,7 +742,7 @@ class MPC(_Base):
             if s2.outcome is _INFEASIBLE:
                 return QPStatus.INFEASIBLE, iters, t_solve, math.nan, 0
             if s2.outcome is _SOLVED:
-                kkt, n_active = self._check(s2, g)
+                kkt, n_active = (self._check or self._verify)(s2, g)
                 if kkt <= KKT_TOL:
                     if hasattr(self._primary, "warm_start"):
                         self._primary.warm_start(s2.x, s2.y)   # the exact pair for next time
