@@ -1,13 +1,17 @@
 """DAQP backend: a dual active-set QP solver made for MPC (Arnström, Bemporad & Axehill,
 IEEE TAC 67(8), 2022), the controller's default.
 
-Set up once with (H, A); per step only the linear term and the bounds change
+Set up once with (H, A) when the backend is made or reset, outside any step (a step that set
+up took 235-294 us in benchmarks/bench_mpc.py on a slow machine, against about 20 us for a
+warm update and solve there); per step only the linear term and the bounds change
 (``Model.update(f=, bupper=, blower=)``), and DAQP starts from the previous step's active
-set (its warm start). On termination with exitflag 1 the answer solves the equality-
-constrained QP of the final active set exactly (an LDL' factorisation), every inactive row
-is satisfied to ``primal_tol`` and every active dual has the right sign to ``dual_tol``.
-The tolerances below are tight enough that the controller's KKT check (mpc.kkt, 1e-9)
-passes at rounding level on this problem class.
+set (its warm start). A model set up with zero linear term and no bounds, then updated,
+solves bit for bit as one set up with the step's own vectors.
+On termination with exitflag 1 the answer solves the equality-constrained QP of the final
+active set exactly (an LDL' factorisation), every inactive row is satisfied to
+``primal_tol`` and every active dual has the right sign to ``dual_tol``. The tolerances
+below are tight enough that the controller's KKT check (mpc.kkt, 1e-9) passes at rounding
+level on this problem class.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import Any
 import daqp
 import numpy as np
 
+from ..qp import QP_INF
 from ..types import KKT_TOL
 from .base import Outcome, QPSolution
 
@@ -45,34 +50,33 @@ class DAQPBackend:
         self._A = np.array(A, dtype=float, order="C")
         self._nc = self._A.shape[0]
         self._sense = np.zeros(self._nc, dtype=np.int32)
-        self._model: daqp.Model | None = None
+        self._model: Any = self._new_model()
 
-    def _setup(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> Any:
+    def _new_model(self) -> Any:
+        """A DAQP model of (H, A) with an empty active set (zero linear term, no bounds: the
+        step's vectors come by update)."""
         m = daqp.Model()
-        flag, _ = m.setup(self._H.copy(), np.array(g, float), self._A.copy(),
-                          np.array(u, float), np.array(l, float), self._sense.copy())
+        n = self._H.shape[0]
+        flag, _ = m.setup(self._H.copy(), np.zeros(n), self._A.copy(), np.full(self._nc, QP_INF),
+                          np.full(self._nc, -QP_INF), self._sense.copy())
         if flag < 0:
             raise ValueError(f"backend 'daqp': setup failed (exitflag {flag}); the QP Hessian "
                              f"must be positive definite")
         m.settings = {"primal_tol": _PRIMAL_TOL, "dual_tol": _DUAL_TOL}
-        self._model = m
         return m
 
     def reset(self) -> None:
-        """Forget the warm start: the next solve starts from an empty active set."""
-        self._model = None
+        """Forget the warm start: a new model, so the next solve starts from an empty active set."""
+        self._model = self._new_model()
 
     def solve(self, g: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPSolution:
         m = self._model
-        if m is None:
-            m = self._setup(g, l, u)
-        else:
-            # The vectors only (update mask v | d): H's factor is kept, nothing is allocated;
-            # positional (H, f, A, bupper, blower), the keyword parse costs more than the update.
-            m.update(None, g, None, u, l)
+        # The vectors only (update mask v | d): H's factor is kept, nothing is allocated;
+        # positional (H, f, A, bupper, blower), the keyword parse costs more than the update.
+        m.update(None, g, None, u, l)
         x, _, flag, info = m.solve()
         if flag == _OPTIMAL:
             return QPSolution(x, info["lam"], _SOLVED, 1, info["iterations"], info["solve_time"])
-        self._model = None                  # never warm-start from a failed solve's active set
+        self._model = self._new_model()     # never warm-start from a failed solve's active set
         return QPSolution(x, info["lam"], _INFEASIBLE_OUT if flag == _INFEASIBLE else _FAILED,
                           int(flag), int(info["iterations"]), float(info["solve_time"]))
