@@ -19,9 +19,10 @@ sample, so that all four are timed side by side under the same machine load:
               everything but the solver's own time, so the solver package's Python wrapper
               (DAQP's update and solve calls, the result arrays and dict) counts as outside
     called    the share of steps on which a solver ran: on the others the unconstrained
-              minimiser satisfied every row and is the exact answer (mpc.controller, step
-              4a; not for "dense"); the step time over the solver-called steps alone is
-              printed below the table
+              minimiser satisfied every row and is the exact answer, or the last answer's
+              active set was this QP's too (mpc.controller, steps 4a and 4a'; not for
+              "dense"); the step time over the solver-called steps alone is printed below
+              the table
 
 The controllers run their default step (``step_core``: the compiled mpc/_stepcore.c where
 it is built, else mpc.controller's Python, the reference); a ``--baseline`` checkout's rows run
@@ -200,7 +201,7 @@ def print_table(res: dict) -> None:
         if r["step_us_median_solver_called"] is not None and r["solver_called_fraction"] < 1.0:
             print(f"{r['backend']}: a solver ran on {100 * r['solver_called_fraction']:.0f} % of steps "
                   f"(the others: the "
-                  f"unconstrained certificate, mpc.controller step 4a); on those steps median "
+                  f"certificates, mpc.controller steps 4a and 4a'); on those steps median "
                   f"{r['step_us_median_solver_called']:.1f} us, p99 {r['step_us_p99_solver_called']:.1f} us, outside "
                   f"the solver {100 * r['outside_share_solver_called']:.0f} %")
     print("times in microseconds (MPC.step wall time; cpu = process_time of the same call; solver = the "

@@ -10,8 +10,8 @@
  * back to that Python code (return None), which checks it and raises its own errors.
  *
  *   step(y, r, v, x)  the whole step when the inputs are float64 buffers of the right shape:
- *                     estimator correction (2), w (3), K w and the certificate (4a) or the
- *                     analytic moves, then (5-7); returns the record, True when a QP must
+ *                     estimator correction (2), w (3), K w and the certificate (4a), the
+ *                     warm certificate (4a') or the analytic moves, then (5-7); returns the record, True when a QP must
  *                     be solved (Python calls the backend, then verify and finish), or None
  *                     (nothing done: Python loads the inputs, then calls resume)
  *   resume(pending, y, x)  after Python's load (its checks; r, v into w): the correction
@@ -19,8 +19,10 @@
  *   verify(sol, g)    a QPSolution's answer into s, its KKT residual (mpc.kkt) -> (kkt,
  *                     n_active); g is the step's own (in s already)
  *   finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> the record
- *                     (hold, 5, 6, 7), for a step on which a solver ran
- *   set_pending(b)    whether the estimator initialises its prior on the next correction
+ *                     (hold, 5, 6, 7), for a step on which a solver ran; an accepted answer's
+ *                     active rows become the warm certificate's candidate
+ *   set_pending(b)    at reset: whether the estimator initialises its prior on the next
+ *                     correction; forgets the warm certificate's candidate active set
  *                     (then step returns None: Python's estimator does it)
  *   compute_lu()      l and u of the last QP into s (the certified step skips them)
  *   stepped           whether a step got as far as K w (for last_qp)
@@ -49,9 +51,13 @@ typedef struct {
     Py_ssize_t w_r, nr, w_v, nvv, nv, w_u;   /* offsets in w and lengths */
     Py_ssize_t g0, l0, c0, nck;              /* in k = K w: g, [l; u], c; the certificate's rows */
     Py_ssize_t slack_row, nb, nskk;          /* KKT: eps >= 0 row, bounded sides, len [y..u] */
-    int analytic, full_state, stateful, rprev, vprev, certify, slack, clip;
+    int analytic, full_state, stateful, rprev, vprev, certify, slack, clip, warm_ok;
     int pending, stepped, lu_valid;
-    double s_eps, t0;
+    double s_eps, t0, kkt_tol, pivot_tol;
+    const double *M, *Rinv;                  /* the warm certificate's (4a'): M = A R^-1, R^-1 (H = R'R) */
+    double *wbuf;                            /* its work: S, v = R^-T g, lambda, v + M_W' lambda */
+    int *warm;                               /* its candidate rows, (row + 1) x side (+1 upper) */
+    Py_ssize_t nwarm;                        /* ... how many (0: none) */
     double *s, *prior;
     const double *McT, *CT, *KT, *NmT, *HmT, *MsT, *Mp, *MpbT, *hard, *TxT;
     double *scratch;                         /* [prior; y] and residual vectors */
@@ -338,6 +344,98 @@ static void compute_gc(Core *c)
     c->lu_valid = 0;
 }
 
+static double kkt_residual(Core *c, Py_ssize_t *n_act);
+
+/* The rows with a nonzero dual in the answer in s (y in s[:nc]), with the side each dual
+ * pushes from, become the next step's candidate active set (mpc.controller MPC._set_warm);
+ * none when there are more than nz of them (not a regular active set). */
+static void set_warm(Core *c)
+{
+    const double *y = c->s;
+    Py_ssize_t i, n = 0;
+    for (i = 0; i < c->nc; i++) {
+        if (y[i] == 0.0) continue;
+        if (n == c->nz) { c->nwarm = 0; return; }
+        c->warm[n++] = (int)(i + 1) * (y[i] > 0.0 ? 1 : -1);
+    }
+    c->nwarm = n;
+}
+
+/* Step 4a' (MPC._warm_certified): the candidate active set W tried as this QP's: A_W z = b_W
+ * with b the side's bound, solved in the factor H = R'R as DAQP poses it: v = R^-T g,
+ * S lambda = -(b_W + M_W v) with S = M_W M_W' (Cholesky: 0 when a pivot is not above
+ * pivot_tol x max(diag S); 0 too when a dual pushes from the other side than its row's),
+ * z = -R^-1 (v + M_W' lambda), y = lambda on W; 1 and its KKT residual when that is within
+ * kkt_tol. l and u must be in s (compute_lu). Overwrites s's y
+ * and z slots either way. */
+static int warm_certify(Core *c, double *kkt, Py_ssize_t *n_act)
+{
+    const Py_ssize_t k = c->nwarm, nz = c->nz, nc = c->nc;
+    double *s = c->s, *y = s, *z = s + c->o_z, *kv = s + c->o_k, *g = kv + c->g0;
+    double *S = c->wbuf, *v = S + nz * nz, *lam = v + nz, *t = lam + nz;
+    const double *Ri = c->Rinv;
+    double floor = 0.0;
+    Py_ssize_t a, b, i, j;
+    if (k == 0) return 0;
+    for (i = 0; i < nz; i++) {                        /* v = R^-T g = (R^-1)' g */
+        double acc = 0.0;
+        for (j = 0; j < nz; j++) acc += Ri[j * nz + i] * g[j];
+        v[i] = acc;
+    }
+    for (a = 0; a < k; a++) {                         /* S = M_W M_W', rhs = -(b_W + M_W v) */
+        const Py_ssize_t row = abs(c->warm[a]) - 1;
+        const double *ma = c->M + row * nz;
+        double acc = 0.0, bound = c->warm[a] > 0 ? kv[c->l0 + nc + row] : kv[c->l0 + row];
+        for (b = 0; b < k; b++) {
+            const double *mb = c->M + (Py_ssize_t)(abs(c->warm[b]) - 1) * nz;
+            double sab = 0.0;
+            for (i = 0; i < nz; i++) sab += ma[i] * mb[i];
+            S[a * k + b] = sab;
+        }
+        for (i = 0; i < nz; i++) acc += ma[i] * v[i];
+        lam[a] = -(bound + acc);
+        if (S[a * k + a] > floor) floor = S[a * k + a];
+    }
+    floor *= c->pivot_tol;
+    for (j = 0; j < k; j++) {                         /* S = L L' in place (lower triangle) */
+        double d = S[j * k + j];
+        for (b = 0; b < j; b++) d -= S[j * k + b] * S[j * k + b];
+        if (!(d > floor)) return 0;
+        S[j * k + j] = sqrt(d);
+        for (i = j + 1; i < k; i++) {
+            double e = S[i * k + j];
+            for (b = 0; b < j; b++) e -= S[i * k + b] * S[j * k + b];
+            S[i * k + j] = e / S[j * k + j];
+        }
+    }
+    for (i = 0; i < k; i++) {                         /* L t = rhs */
+        double e = lam[i];
+        for (b = 0; b < i; b++) e -= S[i * k + b] * lam[b];
+        lam[i] = e / S[i * k + i];
+    }
+    for (i = k - 1; i >= 0; i--) {                    /* L' lambda = t */
+        double e = lam[i];
+        for (b = i + 1; b < k; b++) e -= S[b * k + i] * lam[b];
+        lam[i] = e / S[i * k + i];
+    }
+    for (a = 0; a < k; a++)                           /* a dual pushing the wrong way: not W */
+        if (c->warm[a] > 0 ? lam[a] < 0.0 : lam[a] > 0.0) return 0;
+    for (i = 0; i < nz; i++) {                        /* t = v + M_W' lambda */
+        double acc = v[i];
+        for (a = 0; a < k; a++) acc += c->M[(Py_ssize_t)(abs(c->warm[a]) - 1) * nz + i] * lam[a];
+        t[i] = acc;
+    }
+    for (i = 0; i < nz; i++) {                        /* z = -R^-1 t */
+        double acc = 0.0;
+        for (j = 0; j < nz; j++) acc += Ri[i * nz + j] * t[j];
+        z[i] = -acc;
+    }
+    memset(y, 0, (size_t)nc * sizeof(double));
+    for (a = 0; a < k; a++) y[abs(c->warm[a]) - 1] = lam[a];
+    *kkt = kkt_residual(c, n_act);
+    return *kkt <= c->kkt_tol;
+}
+
 static PyObject *after_load(Core *c)
 {
     double *s = c->s, *z = s + c->o_z, *k = s + c->o_k;
@@ -369,6 +467,21 @@ static PyObject *after_load(Core *c)
         }
     }
     compute_lu(c);
+    if (c->warm_ok && c->nwarm) {            /* 4a': the last answer's active set */
+        double kkt;
+        Py_ssize_t n_act;
+        if (warm_certify(c, &kkt, &n_act)) {
+            PyObject *kk = PyFloat_FromDouble(kkt), *na, *rec;
+            if (kk == NULL) return NULL;
+            na = PyLong_FromSsize_t(n_act);
+            if (na == NULL) { Py_DECREF(kk); return NULL; }
+            set_warm(c);
+            rec = finish_step(c, 0, c->st_solved, c->zero_i, c->zero_f, kk, na, c->zero_i, c->zero_i);
+            Py_DECREF(kk);
+            Py_DECREF(na);
+            return rec;
+        }
+    }
     Py_RETURN_TRUE;
 }
 
@@ -415,6 +528,7 @@ static PyObject *Core_set_pending(Core *c, PyObject *arg)
     int b = PyObject_IsTrue(arg);
     if (b < 0) return NULL;
     c->pending = b;
+    c->nwarm = 0;                            /* reset: no candidate active set */
     Py_RETURN_NONE;
 }
 
@@ -424,41 +538,14 @@ static PyObject *Core_compute_lu(Core *c, PyObject *Py_UNUSED(ignored))
     Py_RETURN_NONE;
 }
 
-/* A solve's answer (sol = QPSolution (x (nz), y (nc), ...); g is the step's, already in s)
- * into s and its KKT residual, mpc.kkt.KKTCheck.residual's twin: (max(r_stat, r_prim,
- * r_comp), rows with a nonzero dual less the eps >= 0 row). */
-static PyObject *Core_verify(Core *c, PyObject *const *args, Py_ssize_t nargs)
+/* mpc.kkt.KKTCheck.residual's twin on the answer in s (y in s[:nc], z in its slot; g the
+ * step's, in s): max(r_stat, r_prim, r_comp), and the rows with a nonzero dual less the
+ * eps >= 0 row into *n_act. */
+static double kkt_residual(Core *c, Py_ssize_t *n_act)
 {
-    Py_buffer bx, by;
-    PyObject *xo, *yo;
-    double *s = c->s, *y = s, *z = s + c->o_z, *g = s + c->o_k + c->g0, *r = c->scratch, *v = c->v_kkt;
+    double *s = c->s, *y = s, *g = s + c->o_k + c->g0, *r = c->scratch, *v = c->v_kkt;
     double cs, stat, prim = 0.0, comp = 0.0, res;
     Py_ssize_t i, nc = c->nc, n_active = 0, last = -1;
-    if (nargs != 2 || !PyTuple_Check(args[0]) || PyTuple_GET_SIZE(args[0]) < 2) {
-        PyErr_SetString(PyExc_TypeError, "verify(sol, g): sol a QPSolution");
-        return NULL;
-    }
-    xo = PyTuple_GET_ITEM(args[0], 0);
-    yo = PyTuple_GET_ITEM(args[0], 1);
-    if (!get_f8(xo, &bx)) {
-        PyErr_SetString(PyExc_ValueError, "verify: x must be a float64 vector");
-        return NULL;
-    }
-    if (!get_f8(yo, &by)) {
-        PyBuffer_Release(&bx);
-        PyErr_SetString(PyExc_ValueError, "verify: y must be a float64 vector");
-        return NULL;
-    }
-    if (bx.ndim != 1 || bx.shape[0] != c->nz || by.ndim != 1 || by.shape[0] != nc) {
-        PyBuffer_Release(&bx);
-        PyBuffer_Release(&by);
-        PyErr_Format(PyExc_ValueError, "verify: expected x (%zd,) and y (%zd,)", c->nz, nc);
-        return NULL;
-    }
-    for (i = 0; i < nc; i++) y[i] = at1(&by, i);
-    for (i = 0; i < c->nz; i++) z[i] = at1(&bx, i);
-    PyBuffer_Release(&bx);
-    PyBuffer_Release(&by);
     mv(c->MsT, c->nz, c->nskk, s, r);                /* H z + g + A' y */
     mv(c->MpbT, c->nb, c->nskk - nc, s + nc, v);     /* bounded sides of [A z - u; l - A z] */
     cs = 1.0 + norm2(g, c->nz);
@@ -493,6 +580,45 @@ static PyObject *Core_verify(Core *c, PyObject *const *args, Py_ssize_t nargs)
     if (fabs(comp) / cs > res) res = fabs(comp) / cs;
     if (res != res) res = NAN;
     if (n_active && last == c->slack_row) n_active--;
+    *n_act = n_active;
+    return res;
+}
+
+/* A solve's answer (sol = QPSolution (x (nz), y (nc), ...); g is the step's, already in s)
+ * into s and its KKT residual, mpc.kkt.KKTCheck.residual's twin: (max(r_stat, r_prim,
+ * r_comp), rows with a nonzero dual less the eps >= 0 row). */
+static PyObject *Core_verify(Core *c, PyObject *const *args, Py_ssize_t nargs)
+{
+    Py_buffer bx, by;
+    PyObject *xo, *yo;
+    double *s = c->s, *y = s, *z = s + c->o_z, res;
+    Py_ssize_t i, nc = c->nc, n_active = 0;
+    if (nargs != 2 || !PyTuple_Check(args[0]) || PyTuple_GET_SIZE(args[0]) < 2) {
+        PyErr_SetString(PyExc_TypeError, "verify(sol, g): sol a QPSolution");
+        return NULL;
+    }
+    xo = PyTuple_GET_ITEM(args[0], 0);
+    yo = PyTuple_GET_ITEM(args[0], 1);
+    if (!get_f8(xo, &bx)) {
+        PyErr_SetString(PyExc_ValueError, "verify: x must be a float64 vector");
+        return NULL;
+    }
+    if (!get_f8(yo, &by)) {
+        PyBuffer_Release(&bx);
+        PyErr_SetString(PyExc_ValueError, "verify: y must be a float64 vector");
+        return NULL;
+    }
+    if (bx.ndim != 1 || bx.shape[0] != c->nz || by.ndim != 1 || by.shape[0] != nc) {
+        PyBuffer_Release(&bx);
+        PyBuffer_Release(&by);
+        PyErr_Format(PyExc_ValueError, "verify: expected x (%zd,) and y (%zd,)", c->nz, nc);
+        return NULL;
+    }
+    for (i = 0; i < nc; i++) y[i] = at1(&by, i);
+    for (i = 0; i < c->nz; i++) z[i] = at1(&bx, i);
+    PyBuffer_Release(&bx);
+    PyBuffer_Release(&by);
+    res = kkt_residual(c, &n_active);
     return Py_BuildValue("(dn)", res, n_active);
 }
 
@@ -506,6 +632,7 @@ static PyObject *Core_finish(Core *c, PyObject *const *args, Py_ssize_t nargs)
     }
     status = args[0];
     held = !(status == c->st_solved || status == c->st_unc || status == c->st_fb);
+    if (!held && c->warm_ok) set_warm(c);    /* the answer's active set for the next step */
     return finish_step(c, held, status, args[1], args[2], args[3], args[4], args[5], args[6]);
 }
 
@@ -584,7 +711,7 @@ static int load_sizes(Core *c, PyObject *spec)
     struct { const char *key; int *dst; } fl[] = {
         {"analytic", &c->analytic}, {"full_state", &c->full_state}, {"stateful", &c->stateful},
         {"rprev", &c->rprev}, {"vprev", &c->vprev}, {"certify", &c->certify}, {"slack", &c->slack},
-        {"clip", &c->clip}, {"pending", &c->pending},
+        {"clip", &c->clip}, {"pending", &c->pending}, {"warm_ok", &c->warm_ok},
     };
     size_t i;
     PyObject *o;
@@ -595,6 +722,12 @@ static int load_sizes(Core *c, PyObject *spec)
     if ((o = get_obj(spec, "s_eps")) == NULL) return -1;
     c->s_eps = PyFloat_AsDouble(o);
     if (c->s_eps == -1.0 && PyErr_Occurred()) return -1;
+    if ((o = get_obj(spec, "kkt_tol")) == NULL) return -1;
+    c->kkt_tol = PyFloat_AsDouble(o);
+    if (c->kkt_tol == -1.0 && PyErr_Occurred()) return -1;
+    if ((o = get_obj(spec, "pivot_tol")) == NULL) return -1;
+    c->pivot_tol = PyFloat_AsDouble(o);
+    if (c->pivot_tol == -1.0 && PyErr_Occurred()) return -1;
     c->nskk = c->o_u + c->nu;
     return 0;
 }
@@ -624,6 +757,10 @@ static int load_arrays(Core *c, PyObject *spec)
     if (!(c->w_qp = get_array(c, spec, "w_qp", c->nw, 1, 'd'))) return -1;
     if (!(c->pos = get_array(c, spec, "pos", 2 * c->nc, 0, 'i'))) return -1;
     if (!(c->hard = get_array(c, spec, "hard", 4 * c->nu, 0, 'd'))) return -1;
+    if (!(c->M = get_array(c, spec, "M", c->nc * c->nz, 0, 'd'))) return -1;
+    if (!(c->Rinv = get_array(c, spec, "Rinv", c->nz * c->nz, 0, 'd'))) return -1;
+    if (!(c->wbuf = get_array(c, spec, "wbuf", c->nz * c->nz + 3 * c->nz, 1, 'd'))) return -1;
+    if (!(c->warm = get_array(c, spec, "warm", c->nz, 1, 'i'))) return -1;
     return 0;
 }
 

@@ -22,6 +22,14 @@ protocol of ARCHITECTURE.md. One step at sample k reads as the equations:
         Hm dU0 + g_m (one mat-vec) is computed and reported. SOLVED, no solver call
         (iterations 0, solver_status 0). Not for the "dense" reference backend, which
         always solves;
+     a'. warm certificate: the rows active in the last accepted answer (a solver's or this
+        certificate's; none after reset) tried as this QP's active set W: the equality-
+        constrained minimiser of W in DAQP's form (H = R'R, M = A R^-1: S lambda = -(b_W +
+        M_W R^-T g), S = M_W M_W', z = -R^-1 (R^-T g + M_W' lambda)), accepted when every
+        dual pushes from its row's side and the KKT residual (:mod:`mpc.kkt`) is within
+        KKT_TOL: the QP's optimum, as a solver's answer would be. SOLVED, no solver call
+        (iterations 0, solver_status 0, active rows). Along a manoeuvre that rides a bound
+        the active set rarely changes, so most constrained samples end here. Not for "dense";
      b. otherwise the primary backend's answer is used only if its KKT residual
         (:mod:`mpc.kkt`, two mat-vecs on the stacked buffer) is within the backend's
         tolerance; otherwise the exact solver solves the same QP (SOLVED_EXACT_FALLBACK);
@@ -61,6 +69,7 @@ import math
 import time
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from .backends import EXACT_BACKENDS, Outcome, QPSolution, make_backend
 from .config import MPCConfig
@@ -395,6 +404,7 @@ class _Base:
             st_solved=_ST_SOLVED, st_unc=_ST_UNC, st_fb=_ST_FB,
             **{"d" + name: _PlannedStep.__dict__[name] for name in _PlannedStep.__slots__},  # slot descriptors
             analytic=True, certify=False, slack=False, clip=False, s_eps=0.0, slack_row=-1,
+            warm_ok=False, kkt_tol=KKT_TOL, pivot_tol=WARM_PIVOT_TOL,
             g0=0, l0=0, c0=0, nck=0, nb=0)
         if isinstance(est, KalmanEstimator):
             spec["McT"] = _cm(est.correction_map)
@@ -492,6 +502,33 @@ def _step_core_name(step_core: str | None) -> str:
         raise ValueError("step_core: 'compiled' needs the extension mpc._stepcore, which is not built here "
                          "(pip install -e . builds it)")
     return step_core
+
+
+#: A pivot of the warm certificate's Cholesky factor below this share of S's largest diagonal
+#: entry: the active rows are (nearly) dependent, not a regular active set; the solver decides.
+WARM_PIVOT_TOL = 1e-12
+
+
+def _cholesky_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+    """x with S x = rhs for the small symmetric S (k x k, k <= the QP's variables) by
+    Cholesky, the loops of mpc/_stepcore.c's; None when a pivot is not above
+    WARM_PIVOT_TOL x max(diag S) (S not safely positive definite)."""
+    k = S.shape[0]
+    L = np.zeros((k, k))
+    floor = WARM_PIVOT_TOL * float(np.max(np.diag(S)))
+    for j in range(k):
+        d = S[j, j] - float(L[j, :j] @ L[j, :j])
+        if not d > floor:
+            return None
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, k):
+            L[i, j] = (S[i, j] - float(L[i, :j] @ L[j, :j])) / L[j, j]
+    x = np.zeros(k)
+    for i in range(k):                      # L t = rhs
+        x[i] = (rhs[i] - float(L[i, :i] @ x[:i])) / L[i, i]
+    for i in reversed(range(k)):            # L' x = t
+        x[i] = (x[i] - float(L[i + 1:, i] @ x[i + 1:])) / L[i, i]
+    return x
 
 
 def _cm(M: np.ndarray) -> np.ndarray:
@@ -626,7 +663,9 @@ class MPC(_Base):
             s_eps=float(self._s_eps), slack_row=self._slack_row, g0=qp.g_rows.start, l0=qp.l_rows.start,
             c0=qp.nz + 2 * qp.nc, nck=self._c.size, nb=Mpb.shape[0], NmT=_cm(self._Nm), HmT=_cm(self._Hm),
             MsT=_cm(Ms), Mp=np.ascontiguousarray(Mp), MpbT=_cm(Mpb), v_kkt=np.zeros(Mpb.shape[0]), w_qp=np.zeros(qp.nw),
-            pos=np.asarray(pos, dtype=np.int32), hard=np.ascontiguousarray(np.vstack(self._hard0), dtype=np.float64))
+            pos=np.asarray(pos, dtype=np.int32), hard=np.ascontiguousarray(np.vstack(self._hard0), dtype=np.float64),
+            warm_ok=self._warm_ok, M=self._M, Rinv=self._Rinv, wbuf=np.zeros(qp.nz * qp.nz + 3 * qp.nz),
+            warm=np.zeros(qp.nz, dtype=np.int32))
         return spec
 
     def _parameter_map(self) -> np.ndarray:
@@ -646,11 +685,18 @@ class MPC(_Base):
                              and np.all(Kg[-1] >= 0) and not np.any(Kg[-1, :qp.w_one]))
         self._Hm = np.ascontiguousarray(qp.H[:nm, :nm])
         self._Nm = np.ascontiguousarray(-np.linalg.inv(self._Hm))
+        # The warm certificate's (step 4a'; not for "dense", which always solves): H = R'R,
+        # R^-1 and M = A R^-1.
+        self._warm_ok = self.backend != "dense"
+        R = np.linalg.cholesky(qp.H).T
+        self._Rinv = np.ascontiguousarray(solve_triangular(R, np.eye(qp.nz)))
+        self._M = np.ascontiguousarray(qp.A @ self._Rinv)
         Kc = _certificate_rows(qp, self._Nm) if self._certify else np.zeros((0, qp.nw))
         return np.ascontiguousarray(np.vstack([qp.K[:qp.nz + 2 * qp.nc], Kc]))
 
     def _reset_solver(self) -> None:
         # Fresh solver state: a run after reset() is bit-identical to a run on a new controller.
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None   # no candidate active set
         if hasattr(self, "_primary"):             # not yet built during _Base.__init__
             self._primary.reset()
             for fb in self._fallbacks:
@@ -705,7 +751,48 @@ class MPC(_Base):
         s (see the module docstring, step 4); a status that is not ok means hold."""
         if self._certify and (not self._c.size or self._c_item(self._c_argmax()) <= 0.0):
             return self._certified(g)
-        return self._solve_qp(g, l, u)
+        if self._warm is not None:
+            res = self._warm_certified(self._warm, g, l, u)
+            if res is not None:
+                return res
+        res = self._solve_qp(g, l, u)
+        if self._warm_ok and (res[0] is _ST_SOLVED or res[0] is _ST_FB):
+            self._set_warm()
+        return res
+
+    def _set_warm(self) -> None:
+        """The rows with a nonzero dual in the answer now in s (and the side each dual pushes
+        from) become the next step's candidate active set; none when there are more rows than
+        QP variables (not a regular active set)."""
+        rows = self._y.nonzero()[0]
+        self._warm = (rows, self._y[rows] > 0.0) if 0 < rows.size <= self._nz else None
+
+    def _warm_certified(self, warm: tuple[np.ndarray, np.ndarray], g: np.ndarray, l: np.ndarray,
+                        u: np.ndarray) -> tuple[QPStatus, int, float, float, int] | None:
+        """Step 4a': the last answer's active set W (``warm``: rows, upper side) tried as this QP's:
+        the equality-constrained minimiser of W (A_W z = b_W, b the side's bound), solved as
+        DAQP poses it, in the factor H = R'R: with M = A R^-1 and v = R^-T g, S lambda =
+        -(b_W + M_W v) for S = M_W M_W' and z = -R^-1 (v + M_W' lambda). Accepted, SOLVED
+        with no solver call, when every dual pushes from its row's side (lambda >= 0 at an
+        upper bound, <= 0 at a lower) and the KKT residual with those duals is within
+        KKT_TOL (then it is the QP's answer to that tolerance, as a solver's would be); None
+        (the solver runs) otherwise or when S is singular."""
+        rows, upper = warm
+        MW = self._M[rows]
+        v = self._Rinv.T @ g                           # R^-T g
+        b = np.where(upper, u[rows], l[rows])
+        lam = _cholesky_solve(MW @ MW.T, -(b + MW @ v))
+        if lam is None or np.any(np.where(upper, lam < 0.0, lam > 0.0)):
+            return None                                # singular, or a dual pushes the wrong way
+        y = np.zeros(self.qp.nc)
+        y[rows] = lam
+        z = -(self._Rinv @ (v + MW.T @ lam))
+        kkt, n_active = self._verify(QPSolution(z, y, _SOLVED, 0, 0, 0.0), g)
+        if not kkt <= KKT_TOL:
+            return None
+        self._code = self._polish = 0
+        self._set_warm()
+        return _ST_SOLVED, 0, 0.0, kkt, n_active
 
     def _solve_qp(self, g: np.ndarray, l: np.ndarray, u: np.ndarray
                   ) -> tuple[QPStatus, int, float, float, int]:

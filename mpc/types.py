@@ -74,7 +74,7 @@ class ControlStep:
         step_time_s: wall time of the whole step() call, s (Python + solver).
         solver_status: the primary backend's own raw code (OSQP ``status_val``, DAQP
             exitflag; 1 = solved for both; 0 for the analytic law and for a step answered
-            by the unconstrained certificate, mpc.controller step 4a, with no solver call).
+            by a certificate, mpc.controller steps 4a and 4a', with no solver call).
         polish_status: OSQP's ``status_polish`` (1 polished, 0 not run, -1 failed); 0 for
             the other backends.
         kkt_residual: the KKT residual of the answer used (see mpc.kkt), or NaN for a hold.

@@ -501,21 +501,32 @@ def _direct_plan(ctrl: MPC, st) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("cfg", [CFGS["constrained"], AGGRESSIVE], ids=["controller.toml", "aggressive"])
 def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answer(cfg) -> None:
     """Step 4a: where the unconstrained minimiser is feasible the step answers without a
-    solver call (iterations 0, code 0) and its first move equals DAQP's and the dense
-    reference's on the same QP to 1e-12; elsewhere DAQP runs. Both kinds occur in a 30 m
-    step, and the plan each record computes lazily equals the model's own prediction."""
+    solver call (iterations 0, code 0, no active row) and its first move equals DAQP's and
+    the dense reference's on the same QP to 1e-12. Step 4a': where the last answer's active
+    set is this QP's, it answers without a solver call too (iterations 0, active rows), its
+    first move equal to a cold DAQP's and the dense reference's to 1e-12. Elsewhere DAQP runs.
+    All three kinds occur in a 30 m step, and the plan each record computes lazily equals the
+    model's own prediction."""
     ctrl = MPC(MODEL, cfg)
     ref = depth_step_reference(2, 0.0, 0.0, 30.0)
     res = simulate_linear(ctrl, 40.0, ref)
-    kinds = {"certificate": 0, "solver": 0}
+    kinds = {"certificate": 0, "warm": 0, "solver": 0}
     daqp_ref = make_backend("daqp", ctrl.qp.H, ctrl.qp.A, cfg)
     replay = MPC(MODEL, cfg)
     replay.reset(x0=res.x[0])
     for k, _st in enumerate(res.steps):
         st2 = replay.step(res.y[k], res.r[k])
         _, g, l, u = replay.last_qp()
-        certified = st2.iterations == 0 and st2.solver_status == 0
-        kinds["certificate" if certified else "solver"] += 1
+        no_solver = st2.iterations == 0 and st2.solver_status == 0
+        warm = no_solver and (st2.n_active > 0 or st2.epsilon > 0.0)
+        certified = no_solver and not warm
+        kinds["warm" if warm else "certificate" if certified else "solver"] += 1
+        if warm:
+            daqp_ref.reset()
+            x = daqp_ref.solve(g, l, u).x
+            d = solve_qp_dense(ctrl.qp.H, g, ctrl.qp.A, l, u).x
+            assert abs(st2.du[0] - x[0]) <= 1e-12 and abs(st2.du[0] - d[0]) <= 1e-12
+            continue
         # certified exactly when the unconstrained minimiser meets every row (computed here
         # from (H, g, A, l, u), not from the controller's fused certificate rows)
         nm = ctrl.qp.n_moves
@@ -534,7 +545,7 @@ def test_the_unconstrained_certificate_answers_exactly_what_daqp_and_dense_answe
         if k % 25 == 0:
             Y, U = _direct_plan(replay, st2)
             assert np.allclose(st2.y_pred, Y, atol=1e-9) and np.array_equal(st2.u_pred, U)
-    assert kinds["certificate"] > 20 and kinds["solver"] > 20, kinds
+    assert kinds["certificate"] > 20 and kinds["warm"] > 20 and kinds["solver"] > 5, kinds
 
 
 def test_a_step_record_is_immutable_pickles_and_keeps_its_values() -> None:

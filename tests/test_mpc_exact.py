@@ -407,6 +407,45 @@ def _check_random_cases(name: str, n_cases: int, seed_offset: int = 0) -> None:
         assert n_infeasible > 0
 
 
+@pytest.mark.parametrize("name", TUNINGS)
+def test_warm_certified_steps_equal_an_exact_reference(name: str) -> None:
+    """Step 4a' (the last answer's active set tried as the next QP's): 300 random cases per
+    tuning, each a cold step and then a second step from a nearby state (full-state
+    feedback, so the test knows x[k|k]); the second step's first move and slack equal the
+    exact reference's to 1e-8 however it was answered, and a good share of them were
+    answered by the warm certificate (no solver call, active rows)."""
+    cfg, measured = _tunings()[name]
+    cfg = cfg.replace(estimator="full_state")
+    model = paper_model(measured_disturbance=measured)
+    ctrl = MPC(model, cfg)
+    q = reference_qp(ctrl)
+    rng = np.random.default_rng(TUNINGS.index(name) + 300)
+    n_second = n_warm = n_bound = 0
+    scale = np.array([0.003, 0.01, 0.003, 0.05])        # theta, w, q, z: one sample's drift
+    for _ in range(300):
+        x, u_prev, r, v = _random_case(rng, ctrl)
+        ctrl.reset(u_prev=u_prev, x0=x)
+        r_in = r if cfg.reference_preview else r[0]
+        st1 = ctrl.step(model.C @ x, r_in, v, x_meas=x)
+        if st1.held:
+            continue
+        x2 = x + scale * rng.normal(size=4)
+        st2 = ctrl.step(model.C @ x2, r_in, v, x_meas=x2)
+        ref = reference_solve(q, _w(ctrl, x2, st1.u, r, v))
+        if ref is None:
+            assert st2.status is QPStatus.INFEASIBLE and st2.held
+            continue
+        n_second += 1
+        z, lam = ref
+        n_bound += bool(np.any(lam > 0))
+        assert st2.status is QPStatus.SOLVED and not st2.held, (name, st2.status)
+        assert abs(st2.u[0] - (st1.u[0] + z[0])) <= TOL and abs(st2.epsilon - z[-1]) <= TOL, name
+        n_warm += st2.iterations == 0 and (st2.n_active > 0 or st2.epsilon > 0.0)
+    print(f"{name}: {n_second} second steps, {n_bound} with an active row, {n_warm} answered by the warm "
+          f"certificate")
+    assert n_second > 150 and n_warm > 0.15 * n_bound, (n_second, n_bound, n_warm)
+
+
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 def test_perturbed_starts_never_hold_the_plane(backend: str) -> None:
     """100 closed loops from perturbed starts (pitch, heave, pitch rate, plane, target
