@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -415,7 +416,9 @@ def test_warm_certified_steps_equal_an_exact_reference(name: str) -> None:
     exact reference's to 1e-8 however it was answered, and a good share of them were
     answered by the warm certificate (no solver call, active rows)."""
     cfg, measured = _tunings()[name]
-    cfg = cfg.replace(estimator="full_state")
+    with warnings.catch_warnings():   # hard_output's own warning, already checked by _tunings
+        warnings.filterwarnings("ignore", message=".*a hard output bound", category=UserWarning)
+        cfg = cfg.replace(estimator="full_state")
     model = paper_model(measured_disturbance=measured)
     ctrl = MPC(model, cfg)
     q = reference_qp(ctrl)

@@ -280,6 +280,8 @@ def _bad_inputs():
     ]
 
 
+# The Python reference's estimator meets the NaN before its one finiteness test names it.
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_bad_inputs_give_the_same_errors_and_leave_the_state_alone() -> None:
     """Every refused input: the same exception, message for message, and afterwards both
     controllers go on identically (the compiled path moved nothing persistent)."""
