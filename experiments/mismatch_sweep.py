@@ -34,6 +34,7 @@ import warnings
 from pathlib import Path
 
 from auvsim.study import StudyError, SweepError, VersionMismatch, load_study
+from auvsim.study.execute import NO_WORKER_TIMEOUT_S
 from auvsim.study.plan import DEFAULT_MAX_RUNS
 from auvsim.study.store import StoreError
 from auvsim.study.sweep import dry_run_text, run_sweep, sigterm_as_interrupt, write_outputs
@@ -69,7 +70,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="local worker processes (default: all cores)")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
     ap.add_argument("--connect-timeout", type=_seconds, default=10.0, help="seconds to wait for the scheduler")
-    ap.add_argument("--no-worker-timeout", type=_seconds, default=3600.0,
+    ap.add_argument("--no-worker-timeout", type=_seconds, default=NO_WORKER_TIMEOUT_S,
                     help="with --scheduler: stop (resumable) after this many seconds with no worker connected")
     ap.add_argument("--max-runs", type=_int_at_least(0), default=None, help="run at most this many missing runs now")
     ap.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")

@@ -42,8 +42,12 @@ def run(args: argparse.Namespace, cmd: list[str]) -> int:
     files, first_manoeuvre = zip(*(recording_of(p) for p in args.runs), strict=True)
     cursor_s = args.at if args.at is not None else first_manoeuvre[0]
     viewed = view_recordings(list(files), cursor_s, url=args.url, screenshot=args.screenshot)
-    where = ("cursor not placed (the run has no reference step: give --at)" if cursor_s is None
-             else f"cursor at t = {viewed.cursor_s:g} s ({viewed.cursor_timeline}), paused")
+    if cursor_s is None:
+        where = "cursor not placed (the run has no reference step: give --at)"
+    elif viewed.cursor_s is None:
+        where = f"cursor asked for t = {cursor_s:g} s, paused (the viewer did not report where it stands)"
+    else:
+        where = f"cursor at t = {viewed.cursor_s:g} s ({viewed.cursor_timeline}), paused"
     print(f"opened {len(viewed.store_ids)} recording(s) in the viewer at {viewed.viewer_url}; {where}")
     if args.screenshot is not None:
         print(f"screenshot: {args.screenshot}")

@@ -388,6 +388,11 @@ class PoolExecutor:
             self._pool = None
 
 
+#: How long a Dask cluster may have no worker connected while runs remain, s (one hour: a
+#: job queue may take that long to start workers; then :class:`NoWorkers`).
+NO_WORKER_TIMEOUT_S = 3600.0
+
+
 class NoWorkers(ConnectionError):
     """The Dask cluster had no worker connected for ``no_worker_timeout_s`` while runs remained."""
 
@@ -417,7 +422,8 @@ class _WorkerWatch:
         if not self._warned and idle >= min(self.warn_after_s, self.timeout_s or math.inf):
             self._warned = True
             warnings.warn(f"no Dask worker connected to {self.scheduler} for {idle:.0f} s; waiting"
-                          + (f" up to {self.timeout_s:g} s" if self.timeout_s is not None else ""), stacklevel=2)
+                          + (f" (up to {self.timeout_s:g} s in all)" if self.timeout_s is not None else ""),
+                          stacklevel=2)
 
 
 class DaskExecutor:
@@ -437,7 +443,7 @@ class DaskExecutor:
     """
 
     def __init__(self, scheduler: Any, batch: int = 1, max_attempts: int = 3, min_in_flight: int = 4,
-                 connect_timeout_s: float = 10.0, no_worker_timeout_s: float | None = 3600.0) -> None:
+                 connect_timeout_s: float = 10.0, no_worker_timeout_s: float | None = NO_WORKER_TIMEOUT_S) -> None:
         from distributed import Client
 
         self.batch = max(1, int(batch))
@@ -446,7 +452,6 @@ class DaskExecutor:
         if no_worker_timeout_s is not None and not no_worker_timeout_s > 0:
             raise ValueError(f"no_worker_timeout_s = {no_worker_timeout_s}: must be > 0 seconds, or None")
         self.no_worker_timeout_s = no_worker_timeout_s
-        self._address = scheduler if isinstance(scheduler, str) else None
         self._own = not isinstance(scheduler, Client)
         if self._own:
             try:
@@ -481,7 +486,7 @@ class DaskExecutor:
         try:
             while queue or futs:
                 self._fill(queue, ctx)
-                watch.check(self._threads, len(queue) + len(futs))
+                watch.check(self.threads_now(), len(queue) + len(futs))
                 try:  # wake at least once a second to follow the workers connected now
                     done = wait(list(futs), timeout=1.0, return_when="FIRST_COMPLETED").done
                 except TimeoutError:
@@ -492,7 +497,7 @@ class DaskExecutor:
 
     def _scheduler_name(self) -> str:
         """The scheduler's address, for messages."""
-        addr = self._address or getattr(self.client.scheduler, "address", None)
+        addr = getattr(self.client.scheduler, "address", None)
         return str(addr) if addr else "the scheduler"
 
     def _fill(self, queue: deque[tuple[list[PlannedRun], int]], ctx: RunContext) -> None:
@@ -567,7 +572,8 @@ class DaskExecutor:
 
 
 def make_executor(workers: int | None, scheduler: Any, batch: int, n_todo: int,
-                  connect_timeout_s: float = 10.0, no_worker_timeout_s: float | None = 3600.0) -> Executor:
+                  connect_timeout_s: float = 10.0,
+                  no_worker_timeout_s: float | None = NO_WORKER_TIMEOUT_S) -> Executor:
     """The executor for a sweep: Dask with a scheduler, else a pool (serial for one worker)."""
     if scheduler is not None:
         return DaskExecutor(scheduler, batch=batch, connect_timeout_s=connect_timeout_s,

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from auvsim.results.run_folder import drop_none, jsonable
-from auvsim.study.execute import Executor, RunContext, iter_records, make_executor
+from auvsim.study.execute import NO_WORKER_TIMEOUT_S, Executor, RunContext, iter_records, make_executor
 from auvsim.study.plan import DEFAULT_MAX_RUNS, PlannedRun, Study
 from auvsim.study.store import ResultStore, RunRecord, RunStatus
 from auvsim.study.tables import (ATTRIBUTION_COLUMNS, attribution_markdown, attribution_rows, comparison_rows,
@@ -158,7 +158,7 @@ def run_sweep(
     specs: Sequence[PlannedRun] | None = None,
     connect_timeout_s: float = 10.0,
     executor: Any = None,
-    no_worker_timeout_s: float | None = 3600.0,
+    no_worker_timeout_s: float | None = NO_WORKER_TIMEOUT_S,
 ) -> SweepReport:
     """Run (or resume) ``study`` into ``out_dir`` and write its outputs.
 
