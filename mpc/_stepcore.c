@@ -25,7 +25,16 @@
  *                     correction; forgets the warm certificate's candidate active set
  *                     (then step returns None: Python's estimator does it)
  *   compute_lu()      l and u of the last QP into s (the certified step skips them)
+ *   reset_solver()    a fresh DAQP workspace (no warm start), as at construction
  *   stepped           whether a step got as far as K w (for last_qp)
+ *
+ * With the daqp backend (spec["daqp"]) step 4b runs here too: DAQP 0.11.0's C code
+ * (third_party/daqp, compiled into this module) on a workspace set up as mpc.backends.daqp_backend
+ * sets up its model (the same H, A, zero linear term and no bounds, then its tolerances), updated
+ * with the step's g, l, u and solved warm from the last active set; an optimal answer within
+ * kkt_tol is the step's, exit flag -1 holds the plane (INFEASIBLE), and anything else is handed
+ * back to Python's exact fallback as the tuple (exit flag, iterations, solve time); after any
+ * exit flag but 1 the workspace is set up afresh (never warm-started from a failed active set).
  *
  * Matrices arrive column-major (the transposes, C-contiguous): y = A x is a sum of columns
  * scaled by x[j], j in order, which the compiler vectorises over the rows; every entry is
@@ -38,7 +47,9 @@
 #include <string.h>
 #include <time.h>
 
-#define NBUF 24
+#include "api.h"                             /* DAQP 0.11.0 (third_party/daqp) */
+
+#define NBUF 32
 
 typedef struct {
     PyObject_HEAD
@@ -58,6 +69,13 @@ typedef struct {
     double *wbuf;                            /* its work: S, v = R^-T g, lambda, v + M_W' lambda */
     int *warm;                               /* its candidate rows, (row + 1) x side (+1 upper) */
     Py_ssize_t nwarm;                        /* ... how many (0: none) */
+    int dq_on;                               /* the daqp backend: step 4b solved here */
+    DAQPWorkspace *dq;                       /* its workspace (NULL: not set up) */
+    DAQPProblem dq_qp;                       /* H, A, sense; f, bupper, blower point into s */
+    double *dq_H, *dq_A, *dq_x, *dq_lam, *dq_f0, *dq_bu0, *dq_bl0;
+    int *dq_sense;
+    double dq_ptol, dq_dtol;                 /* DAQP's primal_tol, dual_tol, iter_limit */
+    Py_ssize_t dq_iter_limit;
     double *s, *prior;
     const double *McT, *CT, *KT, *NmT, *HmT, *MsT, *Mp, *MpbT, *hard, *TxT;
     double *scratch;                         /* [prior; y] and residual vectors */
@@ -65,7 +83,7 @@ typedef struct {
     double *w_qp;                            /* the last QP's w, for its l and u on demand */
     int *pos;                                /* side -> row of Mpb, or -1 */
     PyObject *rec_type, *layout, *copy;      /* _PlannedStep, its _RecordLayout, s-view.copy */
-    PyObject *st_solved, *st_unc, *st_fb;
+    PyObject *st_solved, *st_unc, *st_fb, *st_inf;
     PyObject *d_r, *d_l, *d_plan, *d_m;      /* the record's slot descriptors */
     PyObject *zero_i, *zero_f;
 } Core;
@@ -436,6 +454,101 @@ static int warm_certify(Core *c, double *kkt, Py_ssize_t *n_act)
     return *kkt <= c->kkt_tol;
 }
 
+/* ------------------------------------------------------------------ step 4b with DAQP */
+
+static void dq_free(Core *c)
+{
+    if (c->dq == NULL) return;
+    free_daqp_workspace(c->dq);              /* its settings too */
+    free_daqp_ldp(c->dq);
+    free(c->dq);
+    c->dq = NULL;
+}
+
+/* A workspace of (H, A) with an empty active set, as DAQPBackend._new_model sets up its model:
+ * zero linear term, no bounds, no sense flags, then primal_tol, dual_tol and iter_limit. -1 and a Python
+ * error when DAQP refuses H. */
+static int dq_setup(Core *c)
+{
+    const Py_ssize_t nz = c->nz, nc = c->nc;
+    Py_ssize_t i;
+    double t_setup = 0.0;
+    int flag;
+    dq_free(c);
+    c->dq = calloc(1, sizeof(DAQPWorkspace));
+    if (c->dq == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    allocate_daqp_settings(c->dq);
+    for (i = 0; i < nz; i++) c->dq_f0[i] = 0.0;
+    for (i = 0; i < nc; i++) {
+        c->dq_bu0[i] = DAQP_INF;
+        c->dq_bl0[i] = -DAQP_INF;
+        c->dq_sense[i] = 0;
+    }
+    c->dq_qp = (DAQPProblem){.n = (int)nz, .m = (int)nc, .ms = 0, .H = c->dq_H, .f = c->dq_f0,
+                             .A = c->dq_A, .bupper = c->dq_bu0, .blower = c->dq_bl0,
+                             .sense = c->dq_sense, .break_points = NULL, .nh = 0, .problem_type = 0};
+    flag = setup_daqp_main(&c->dq_qp, c->dq, &t_setup, 0);
+    if (flag < 0) {
+        free(c->dq);                         /* setup_daqp_main freed what it had allocated */
+        c->dq = NULL;
+        PyErr_Format(PyExc_ValueError, "backend 'daqp': setup failed (exitflag %d); the QP Hessian "
+                     "must be positive definite", flag);
+        return -1;
+    }
+    c->dq->settings->primal_tol = c->dq_ptol;
+    c->dq->settings->dual_tol = c->dq_dtol;
+    c->dq->settings->iter_limit = (int)c->dq_iter_limit;
+    return 0;
+}
+
+/* Step 4b (MPC._solve_qp with the daqp backend): DAQP on the step's g, l, u (in s: compute_lu
+ * first), warm from its last active set. Returns the record (SOLVED within kkt_tol, or held
+ * INFEASIBLE), or (exit flag, iterations, solve time) for Python's exact fallback. */
+static PyObject *dq_solve(Core *c)
+{
+    double *s = c->s, *kv = s + c->o_k, kkt = NAN;
+    DAQPResult res = {.x = c->dq_x, .lam = c->dq_lam};
+    Py_ssize_t n_act = 0;
+    PyObject *it, *ts, *kk, *na, *code, *rec;
+    c->dq_qp.f = kv + c->g0;                 /* the vectors only: H's factor and M are kept */
+    c->dq_qp.blower = kv + c->l0;
+    c->dq_qp.bupper = kv + c->l0 + c->nc;
+    daqp_update_ldp(DAQP_UPDATE_v | DAQP_UPDATE_d, c->dq, &c->dq_qp);
+    daqp_solve(&res, c->dq);
+    if (res.exitflag == 1) {                 /* the answer into s's y and z, verified */
+        memcpy(s, c->dq_lam, (size_t)c->nc * sizeof(double));
+        memcpy(s + c->o_z, c->dq_x, (size_t)c->nz * sizeof(double));
+        kkt = kkt_residual(c, &n_act);
+    } else if (dq_setup(c) < 0) {            /* never warm-start from a failed solve's active set */
+        return NULL;
+    }
+    if (res.exitflag != -1 && !(res.exitflag == 1 && kkt <= c->kkt_tol))
+        return Py_BuildValue("(iid)", res.exitflag, res.iter, res.solve_time);
+    it = PyLong_FromLong(res.iter);
+    ts = PyFloat_FromDouble(res.solve_time);
+    kk = PyFloat_FromDouble(kkt);
+    na = PyLong_FromSsize_t(n_act);
+    code = PyLong_FromLong(res.exitflag);
+    rec = NULL;
+    if (it && ts && kk && na && code) {
+        if (res.exitflag == 1) {
+            set_warm(c);
+            rec = finish_step(c, 0, c->st_solved, it, ts, kk, na, code, c->zero_i);
+        } else {                             /* infeasible: hold u(k-1) */
+            rec = finish_step(c, 1, c->st_inf, it, ts, kk, c->zero_i, code, c->zero_i);
+        }
+    }
+    Py_XDECREF(it);
+    Py_XDECREF(ts);
+    Py_XDECREF(kk);
+    Py_XDECREF(na);
+    Py_XDECREF(code);
+    return rec;
+}
+
 static PyObject *after_load(Core *c)
 {
     double *s = c->s, *z = s + c->o_z, *k = s + c->o_k;
@@ -482,6 +595,7 @@ static PyObject *after_load(Core *c)
             return rec;
         }
     }
+    if (c->dq_on) return dq_solve(c);        /* 4b here */
     Py_RETURN_TRUE;
 }
 
@@ -529,6 +643,12 @@ static PyObject *Core_set_pending(Core *c, PyObject *arg)
     if (b < 0) return NULL;
     c->pending = b;
     c->nwarm = 0;                            /* reset: no candidate active set */
+    Py_RETURN_NONE;
+}
+
+static PyObject *Core_reset_solver(Core *c, PyObject *Py_UNUSED(ignored))
+{
+    if (c->dq_on && dq_setup(c) < 0) return NULL;
     Py_RETURN_NONE;
 }
 
@@ -711,7 +831,7 @@ static int load_sizes(Core *c, PyObject *spec)
     struct { const char *key; int *dst; } fl[] = {
         {"analytic", &c->analytic}, {"full_state", &c->full_state}, {"stateful", &c->stateful},
         {"rprev", &c->rprev}, {"vprev", &c->vprev}, {"certify", &c->certify}, {"slack", &c->slack},
-        {"clip", &c->clip}, {"pending", &c->pending}, {"warm_ok", &c->warm_ok},
+        {"clip", &c->clip}, {"pending", &c->pending}, {"warm_ok", &c->warm_ok}, {"daqp", &c->dq_on},
     };
     size_t i;
     PyObject *o;
@@ -761,7 +881,24 @@ static int load_arrays(Core *c, PyObject *spec)
     if (!(c->Rinv = get_array(c, spec, "Rinv", c->nz * c->nz, 0, 'd'))) return -1;
     if (!(c->wbuf = get_array(c, spec, "wbuf", c->nz * c->nz + 3 * c->nz, 1, 'd'))) return -1;
     if (!(c->warm = get_array(c, spec, "warm", c->nz, 1, 'i'))) return -1;
-    return 0;
+    if (!c->dq_on) return 0;
+    {
+        PyObject *o;
+        if ((o = get_obj(spec, "daqp_primal_tol")) == NULL) return -1;
+        c->dq_ptol = PyFloat_AsDouble(o);
+        if ((o = get_obj(spec, "daqp_dual_tol")) == NULL) return -1;
+        c->dq_dtol = PyFloat_AsDouble(o);
+        if (PyErr_Occurred() || get_ssize(spec, "daqp_iter_limit", &c->dq_iter_limit) < 0) return -1;
+    }
+    if (!(c->dq_H = get_array(c, spec, "H", c->nz * c->nz, 1, 'd'))) return -1;
+    if (!(c->dq_A = get_array(c, spec, "A", c->nc * c->nz, 1, 'd'))) return -1;
+    if (!(c->dq_x = get_array(c, spec, "daqp_x", c->nz, 1, 'd'))) return -1;
+    if (!(c->dq_lam = get_array(c, spec, "daqp_lam", c->nc, 1, 'd'))) return -1;
+    if (!(c->dq_f0 = get_array(c, spec, "daqp_f0", c->nz, 1, 'd'))) return -1;
+    if (!(c->dq_bu0 = get_array(c, spec, "daqp_bu0", c->nc, 1, 'd'))) return -1;
+    if (!(c->dq_bl0 = get_array(c, spec, "daqp_bl0", c->nc, 1, 'd'))) return -1;
+    if (!(c->dq_sense = get_array(c, spec, "daqp_sense", c->nc, 1, 'i'))) return -1;
+    return dq_setup(c);
 }
 
 static int load_objects(Core *c, PyObject *spec)
@@ -770,6 +907,7 @@ static int load_objects(Core *c, PyObject *spec)
         {"rec_type", &c->rec_type}, {"layout", &c->layout}, {"copy", &c->copy},
         {"st_solved", &c->st_solved}, {"st_unc", &c->st_unc}, {"st_fb", &c->st_fb},
         {"d_r", &c->d_r}, {"d_l", &c->d_l}, {"d_plan", &c->d_plan}, {"d_m", &c->d_m},
+        {"st_inf", &c->st_inf},
     };
     size_t i;
     for (i = 0; i < sizeof(ob) / sizeof(ob[0]); i++)
@@ -809,6 +947,7 @@ static int Core_init(Core *c, PyObject *args, PyObject *kwds)
 static void Core_dealloc(Core *c)
 {
     int i;
+    dq_free(c);
     for (i = 0; i < c->nbufs; i++) PyBuffer_Release(&c->bufs[i]);
     Py_XDECREF(c->zero_i);
     Py_XDECREF(c->zero_f);
@@ -827,6 +966,8 @@ static PyMethodDef Core_methods[] = {
      "finish(status, iterations, solve_time_s, kkt, n_active, code, polish) -> record"},
     {"set_pending", (PyCFunction)Core_set_pending, METH_O,
      "set_pending(b): the estimator initialises its prior on the next correction"},
+    {"reset_solver", (PyCFunction)Core_reset_solver, METH_NOARGS,
+     "reset_solver(): a fresh DAQP workspace (no warm start), with the daqp backend"},
     {"compute_lu", (PyCFunction)Core_compute_lu, METH_NOARGS,
      "compute_lu(): the last QP's l and u into s"},
     {NULL, NULL, 0, NULL},

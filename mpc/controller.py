@@ -54,12 +54,17 @@ Two implementations of the step (``step_core``): this module's Python code is th
 (``step_core="python"``); mpc/_stepcore.c is its compiled twin (``"compiled"``, the default
 where the extension is built, see ``STEP_CORES``): the same maps on the same buffer s, bound
 once at construction, steps 2-7 as plain C loops in one call, the record built there too.
-The QP backends stay Python calls (step 4b: ``MPC._solve_qp``, then the compiled KKT check
-and finish). Inputs off its common path (another dtype or shape, a non-finite value, the
+With the daqp backend step 4b runs there as well: DAQP's own C code (release 0.11.0, the daqp
+package's, compiled into the extension from third_party/daqp) on a workspace set up as
+:class:`mpc.backends.daqp_backend.DAQPBackend` sets up its model, so that no Python runs on
+a solver step; what DAQP does not answer exactly goes to the same Python fallback
+(``MPC._fall_back``). The other backends stay Python calls (step 4b: ``MPC._solve_qp``, then
+the compiled KKT check and finish). Inputs off its common path (another dtype or shape, a non-finite value, the
 first step after a reset without x0) go through :meth:`_Base._load`, so the errors are this
 module's. The C loops sum in another order than numpy's BLAS: values agree to rounding,
 statuses, counts and holds are identical (tests/test_mpc_stepcore.py; OSQP's iteration
-count and polish outcome are not continuous in the data's last bit, see there).
+count and polish outcome are not continuous in the data's last bit, see there); the compiled
+DAQP and the daqp package take the same iterations to the same exit flags there.
 """
 
 from __future__ import annotations
@@ -67,6 +72,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import Any
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -401,10 +407,10 @@ class _Base:
             pending=est.init_pending, s=self._s, KT=_cm(self._K),
             scratch=np.zeros(self.nxa + 2 * self.ny + qp.nz + qp.n_moves),
             rec_type=_PlannedStep, layout=self._layout, copy=self._rec.copy,
-            st_solved=_ST_SOLVED, st_unc=_ST_UNC, st_fb=_ST_FB,
+            st_solved=_ST_SOLVED, st_unc=_ST_UNC, st_fb=_ST_FB, st_inf=QPStatus.INFEASIBLE,
             **{"d" + name: _PlannedStep.__dict__[name] for name in _PlannedStep.__slots__},  # slot descriptors
             analytic=True, certify=False, slack=False, clip=False, s_eps=0.0, slack_row=-1,
-            warm_ok=False, kkt_tol=KKT_TOL, pivot_tol=WARM_PIVOT_TOL,
+            warm_ok=False, daqp=False, kkt_tol=KKT_TOL, pivot_tol=WARM_PIVOT_TOL,
             g0=0, l0=0, c0=0, nck=0, nb=0)
         if isinstance(est, KalmanEstimator):
             spec["McT"] = _cm(est.correction_map)
@@ -579,8 +585,8 @@ class MPC(_Base):
         config: MPCConfig.
         backend: overrides ``config.backend``: "daqp" (default, exact dual active set),
             "osqp" (ADMM, sparse) or "dense" (the in-project reference, slow).
-        step_core: "compiled" (mpc/_stepcore.c: the step's arithmetic in C, the solver still
-            called through its Python package), "python" (this module's code, the reference
+        step_core: "compiled" (mpc/_stepcore.c: the step's arithmetic in C, with daqp its
+            solve too; osqp and dense through their Python calls), "python" (this module's code, the reference
             implementation), or None (default): "compiled" where the extension is built, else
             "python". Both give the same statuses, counts and errors, and values equal to
             rounding (tests/test_mpc_stepcore.py); ``self.step_core`` says which runs.
@@ -666,6 +672,13 @@ class MPC(_Base):
             pos=np.asarray(pos, dtype=np.int32), hard=np.ascontiguousarray(np.vstack(self._hard0), dtype=np.float64),
             warm_ok=self._warm_ok, M=self._M, Rinv=self._Rinv, wbuf=np.zeros(qp.nz * qp.nz + 3 * qp.nz),
             warm=np.zeros(qp.nz, dtype=np.int32))
+        if self.backend == "daqp":           # step 4b in C too: DAQP's C code, set up as DAQPBackend's
+            dq: Any = self._primary              # a DAQPBackend: its settings
+            spec.update(
+                daqp=True, daqp_primal_tol=dq.primal_tol, daqp_dual_tol=dq.dual_tol, daqp_iter_limit=dq.iter_limit,
+                H=np.array(qp.H, dtype=float, order="C"), A=np.array(qp.A, dtype=float, order="C"),
+                daqp_x=np.zeros(qp.nz), daqp_lam=np.zeros(qp.nc), daqp_f0=np.zeros(qp.nz),
+                daqp_bu0=np.zeros(qp.nc), daqp_bl0=np.zeros(qp.nc), daqp_sense=np.zeros(qp.nc, dtype=np.int32))
         return spec
 
     def _parameter_map(self) -> np.ndarray:
@@ -701,6 +714,8 @@ class MPC(_Base):
             self._primary.reset()
             for fb in self._fallbacks:
                 fb.reset()
+        if self._core is not None:
+            self._core.reset_solver()
 
     # ------------------------------------------------------------------ step
     def step(self, y_meas: np.ndarray, r_preview: np.ndarray,
@@ -715,6 +730,10 @@ class MPC(_Base):
             rec = self._load_and_resume(core, y_meas, r_preview, v_preview, x_meas)
         if rec is True:                                # step 4b: the solver, from Python
             status, iters, t_solve, kkt, n_active = self._solve_qp(self._g, self._l, self._u)
+            return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
+        if type(rec) is tuple:                         # step 4b: the compiled DAQP fell short
+            self._code, self._polish = rec[0], 0
+            status, iters, t_solve, kkt, n_active = self._fall_back(self._g, self._l, self._u, rec[1], rec[2])
             return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
         return rec
 

@@ -17,6 +17,7 @@ from mpc.simulate import depth_step_reference, simulate_linear
 
 from auvsim.paths import CONTROLLER_TOML
 from mpc.backends import Outcome, QPSolution, make_backend
+from mpc.backends.daqp_backend import DAQPBackend
 CFGS = load_controller_configs(str(CONTROLLER_TOML))
 MODEL = paper_model()                      # outputs (z, theta)
 PHYS = dict(u_min=-0.4, u_max=0.4, rate_min=-0.5, rate_max=0.5,
@@ -403,11 +404,14 @@ def test_step_rejects_wrongly_shaped_or_meaningless_arrays() -> None:
         MPC(MODEL, CFGS["constrained"], backend="cplex")
 
 
-def test_a_wrong_answer_from_the_primary_solver_goes_to_the_exact_solver() -> None:
+@pytest.mark.parametrize("backend,step_core", [("daqp", "python"), ("osqp", "compiled")])
+def test_a_wrong_answer_from_the_primary_solver_goes_to_the_exact_solver(backend: str, step_core: str) -> None:
     """A solver that claims SOLVED with a wrong (or NaN) answer is caught by the KKT check:
-    the exact solver answers instead, and the step says so."""
+    the exact solver answers instead, and the step says so. (The Python backend object is
+    replaced: the Python step's daqp, the compiled step's osqp; the compiled step's own DAQP
+    is the next test's.)"""
     cfg = CFGS["constrained"]
-    ref_ctrl, ctrl = MPC(MODEL, cfg), MPC(MODEL, cfg)
+    ref_ctrl, ctrl = MPC(MODEL, cfg), MPC(MODEL, cfg, backend=backend, step_core=step_core)
     y, r = np.array([0.0, 0.0]), np.array([30.0, 0.0])
     good = ref_ctrl.step(y, r)
     real = ctrl._primary.solve
@@ -421,6 +425,22 @@ def test_a_wrong_answer_from_the_primary_solver_goes_to_the_exact_solver() -> No
         assert abs(st.u[0] - good.u[0]) < 1e-9
     ctrl._primary.solve = real
     assert ctrl.step(y, r).status is QPStatus.SOLVED
+
+
+@pytest.mark.parametrize("step_core", ["python", "compiled"])
+def test_daqp_stopping_short_goes_to_the_exact_solver(step_core: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """DAQP stopped by its iteration limit (exit flag -4) on a QP that needs more iterations:
+    the dense solve answers, SOLVED_EXACT_FALLBACK with DAQP's flag and iterations, equal to
+    the dense backend's step."""
+    cfg = CFGS["constrained"]
+    y, r = np.array([0.0, 0.0]), np.array([30.0, 0.0])
+    dense = MPC(MODEL, cfg, backend="dense").step(y, r)
+    monkeypatch.setattr(DAQPBackend, "iter_limit", 1)
+    short = MPC(MODEL, cfg, step_core=step_core)
+    st = short.step(y, r)
+    assert st.status is QPStatus.SOLVED_EXACT_FALLBACK and not st.held
+    assert st.solver_status == -4 and st.iterations >= 1 and st.kkt_residual <= mpc.KKT_TOL
+    assert abs(st.u[0] - dense.u[0]) < 1e-12
 
 
 def test_osqp_failure_falls_back_to_the_exact_solver() -> None:

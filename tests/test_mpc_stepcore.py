@@ -3,7 +3,9 @@
 
 Both implementations evaluate the same maps on the same buffers; they differ only in the
 order in which sums are rounded (plain C loops against numpy's BLAS), so values agree to
-rounding level and everything discrete is identical:
+rounding level and everything discrete is identical. With daqp the compiled step solves with
+DAQP's C code compiled into it (third_party/daqp) and the reference with the daqp package of
+the same release, so that pair is checked here too:
 
 - exactly equal: status, held, iterations, n_active, solver_status, polish_status, the
   record's type and shapes, the errors (type and message) for bad input, which steps the
@@ -168,6 +170,30 @@ def test_closed_loops_agree_with_each_backend(backend: str) -> None:
     pair = _pair(MPC, paper_model(), CFGS["constrained"], backend=backend)
     worst = _loop(pair, x0=[0.05, 0.1, 0.0, 2.0], noise_std=[0.05, 0.01], seed=3)
     print(f"{backend}: largest relative difference {worst:.1e}")
+
+
+def test_the_compiled_step_solves_daqp_qps_without_python() -> None:
+    """With daqp the compiled step solves in C: the backend's Python solve is never called
+    (it would raise), yet the 30 m step has solver steps (iterations > 0, DAQP's exit flag 1)
+    and equals the reference's, which calls that Python solve on the same steps."""
+    comp, ref = _pair(MPC, paper_model(), CFGS["constrained"], backend="daqp")
+    calls = {"n": 0}
+    real = ref._primary.solve
+
+    def counted(g, l, u):
+        calls["n"] += 1
+        return real(g, l, u)
+
+    def refuse(g, l, u):
+        raise AssertionError("the compiled step called the Python DAQP")
+
+    comp._primary.solve, ref._primary.solve = refuse, counted
+    _loop((comp, ref))
+    comp.reset()
+    solved = [st for st in simulate_linear(comp, 40.0, depth_step_reference(2, 0.0, 0.0, 30.0)).steps
+              if st.iterations > 0]
+    assert len(solved) == calls["n"] > 0
+    assert all(st.solver_status == 1 and st.status is QPStatus.SOLVED for st in solved)
 
 
 @pytest.mark.parametrize("name", TUNINGS)

@@ -7,6 +7,11 @@ warm update and solve there); per step only the linear term and the bounds chang
 (``Model.update(f=, bupper=, blower=)``), and DAQP starts from the previous step's active
 set (its warm start). A model set up with zero linear term and no bounds, then updated,
 solves bit for bit as one set up with the step's own vectors.
+This class is the daqp backend of the Python step (``step_core="python"``, the reference) and
+sets the model up; the compiled step (mpc/_stepcore.c) runs the same release's C code on a
+workspace set up the same way (the same H, A, vectors and the settings below), without this
+wrapper: on the benchmark's solver steps the package's update and solve calls had cost
+45-60 us against DAQP's own 2-10 us.
 On termination with exitflag 1 the answer solves the equality-constrained QP of the final
 active set exactly (an LDL' factorisation), every inactive row is satisfied to
 ``primal_tol`` and every active dual has the right sign to ``dual_tol``. The tolerances
@@ -34,8 +39,11 @@ _OPTIMAL = 1
 _INFEASIBLE = -1
 # Primal feasibility tolerance on each row (the rows are in the QP's own units: rad, rad
 # per sample, output units, scaled slack); DAQP's default is 1e-6.
-_PRIMAL_TOL = 1e-10
-_DUAL_TOL = 1e-12
+PRIMAL_TOL = 1e-10
+DUAL_TOL = 1e-12
+# DAQP's iteration limit (its default, DAQP_DEFAULT_ITER_LIMIT in constants.h); a class
+# attribute of DAQPBackend, so that a test can make DAQP stop short (exit flag -4).
+ITER_LIMIT = 10000
 _SOLVED, _INFEASIBLE_OUT, _FAILED = Outcome.SOLVED, Outcome.INFEASIBLE, Outcome.FAILED
 
 
@@ -44,6 +52,8 @@ class DAQPBackend:
 
     name = "daqp"
     kkt_tol = KKT_TOL
+    # DAQP's settings, also those mpc/_stepcore.c's DAQP is set up with
+    primal_tol, dual_tol, iter_limit = PRIMAL_TOL, DUAL_TOL, ITER_LIMIT
 
     def __init__(self, H: np.ndarray, A: np.ndarray, config=None) -> None:
         self._H = np.array(H, dtype=float, order="C")
@@ -62,7 +72,7 @@ class DAQPBackend:
         if flag < 0:
             raise ValueError(f"backend 'daqp': setup failed (exitflag {flag}); the QP Hessian "
                              f"must be positive definite")
-        m.settings = {"primal_tol": _PRIMAL_TOL, "dual_tol": _DUAL_TOL}
+        m.settings = {"primal_tol": self.primal_tol, "dual_tol": self.dual_tol, "iter_limit": self.iter_limit}
         return m
 
     def reset(self) -> None:
