@@ -16,8 +16,9 @@ sample, so that all four are timed side by side under the same machine load:
               machine the absolute numbers inflate, the ratio much less
     solver    the solvers' own reported time (ControlStep.solve_time_s)
     outside   the share of the step spent outside the solver, 1 - sum(solver) / sum(step):
-              everything but the solver's own time, so the solver package's Python wrapper
-              (DAQP's update and solve calls, the result arrays and dict) counts as outside
+              everything but the solver's own time (DAQP's daqp_solve, OSQP's solve): its
+              update, the KKT check and, for the Python calls (osqp, dense, a --baseline
+              before the compiled DAQP), the solver package's wrapper count as outside
     called    the share of steps on which a solver ran: on the others the unconstrained
               minimiser satisfied every row and is the exact answer, or the last answer's
               active set was this QP's too (mpc.controller, steps 4a and 4a'; not for
@@ -25,8 +26,8 @@ sample, so that all four are timed side by side under the same machine load:
               the table
 
 The controllers run their default step (``step_core``: the compiled mpc/_stepcore.c where
-it is built, else mpc.controller's Python, the reference); a ``--baseline`` checkout's rows run
-whatever that checkout's step is.
+it is built, which with daqp also solves in C, else mpc.controller's Python, the reference);
+a ``--baseline`` checkout's rows run whatever that checkout's step is.
 
 For timings on a loaded shared machine, run it at real-time priority on one core (Linux,
 root): ``chrt -f 10 taskset -c 1 python benchmarks/bench_mpc.py``; the load average is
