@@ -466,8 +466,8 @@ static void dq_free(Core *c)
 }
 
 /* A workspace of (H, A) with an empty active set, as DAQPBackend._new_model sets up its model:
- * zero linear term, no bounds, no sense flags, then primal_tol, dual_tol and iter_limit. -1 and a Python
- * error when DAQP refuses H. */
+ * zero linear term, no bounds, no sense flags, DAQP's default settings, then primal_tol,
+ * dual_tol and iter_limit. -1 and a Python error when DAQP refuses H. */
 static int dq_setup(Core *c)
 {
     const Py_ssize_t nz = c->nz, nc = c->nc;
@@ -480,7 +480,6 @@ static int dq_setup(Core *c)
         PyErr_NoMemory();
         return -1;
     }
-    allocate_daqp_settings(c->dq);
     for (i = 0; i < nz; i++) c->dq_f0[i] = 0.0;
     for (i = 0; i < nc; i++) {
         c->dq_bu0[i] = DAQP_INF;
@@ -490,7 +489,7 @@ static int dq_setup(Core *c)
     c->dq_qp = (DAQPProblem){.n = (int)nz, .m = (int)nc, .ms = 0, .H = c->dq_H, .f = c->dq_f0,
                              .A = c->dq_A, .bupper = c->dq_bu0, .blower = c->dq_bl0,
                              .sense = c->dq_sense, .break_points = NULL, .nh = 0, .problem_type = 0};
-    flag = setup_daqp_main(&c->dq_qp, c->dq, &t_setup, 0);
+    flag = setup_daqp_main(&c->dq_qp, c->dq, &t_setup, 0);   /* with DAQP's default settings */
     if (flag < 0) {
         free(c->dq);                         /* setup_daqp_main freed what it had allocated */
         c->dq = NULL;

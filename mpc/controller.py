@@ -711,7 +711,8 @@ class MPC(_Base):
         # Fresh solver state: a run after reset() is bit-identical to a run on a new controller.
         self._warm: tuple[np.ndarray, np.ndarray] | None = None   # no candidate active set
         if hasattr(self, "_primary"):             # not yet built during _Base.__init__
-            self._primary.reset()
+            if self._core is None or self.backend != "daqp":   # else the core's own DAQP solves
+                self._primary.reset()
             for fb in self._fallbacks:
                 fb.reset()
         if self._core is not None:
@@ -729,13 +730,13 @@ class MPC(_Base):
         if rec is None:                                # inputs off the compiled path
             rec = self._load_and_resume(core, y_meas, r_preview, v_preview, x_meas)
         if rec is True:                                # step 4b: the solver, from Python
-            status, iters, t_solve, kkt, n_active = self._solve_qp(self._g, self._l, self._u)
-            return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
-        if type(rec) is tuple:                         # step 4b: the compiled DAQP fell short
+            res = self._solve_qp(self._g, self._l, self._u)
+        elif type(rec) is tuple:                       # step 4b: the compiled DAQP fell short
             self._code, self._polish = rec[0], 0
-            status, iters, t_solve, kkt, n_active = self._fall_back(self._g, self._l, self._u, rec[1], rec[2])
-            return core.finish(status, iters, t_solve, kkt, n_active, self._code, self._polish)
-        return rec
+            res = self._fall_back(self._g, self._l, self._u, rec[1], rec[2])
+        else:
+            return rec
+        return core.finish(*res, self._code, self._polish)
 
     def _step_python(self, y_meas: np.ndarray, r_preview: np.ndarray, v_preview: np.ndarray | None,
                      x_meas: np.ndarray | None) -> ControlStep:
